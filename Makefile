@@ -1,0 +1,35 @@
+# One command sets up and runs each job; the virtualenv is created or reused.
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+export MUJOCO_GL ?= egl
+
+.PHONY: setup run test test-all lint bench clean
+
+$(STAMP): setup.cfg pyproject.toml
+	test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	# torch first: the pinned CPU build is on disk; any other version downloads several GB.
+	$(PY) -m pip install -q torch==2.13.0
+	$(PY) -m pip install -q -e ".[envs,dev]"
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+## Train CQN with demonstrations on the default task and print its evaluation.
+run: $(STAMP)
+	$(PY) -m sb3_c2f.run
+
+## The default test suite (slow tests excluded).
+test: $(STAMP)
+	$(PY) -m pytest -q -m "not slow"
+
+test-all: $(STAMP)
+	$(PY) -m pytest -q
+
+lint: $(STAMP)
+	$(PY) -m ruff check sb3_c2f c2f_envs tests benchmarks
+	$(PY) -m mypy sb3_c2f c2f_envs
+
+clean:
+	rm -rf $(VENV) build *.egg-info

@@ -1,0 +1,158 @@
+"""Learning evidence for CQN.
+
+1. ``finereach``: sparse-reward precision reaching (``C2F/FineReach-v0``) from 20 scripted
+   demos. CQN (3 levels x 5 bins) against the single-level variant with the same 5 bins per
+   level (the paper's Table 1a claim: coarse-to-fine resolution matters).
+2. ``pendulum``: CQN without demos on dense-reward ``Pendulum-v1``.
+
+Usage::
+
+    python benchmarks/learning.py --task finereach --seeds 0 1 2
+    python benchmarks/learning.py --task pendulum --seeds 0 1
+
+Results go to ``benchmarks/results/learning_<task>.json`` (and ``.md``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from stable_baselines3.common.evaluation import evaluate_policy
+
+import c2f_envs.toy as toy
+from sb3_c2f import CQN
+
+RESULTS = Path(__file__).parent / "results"
+
+
+def success_rate(model: CQN, env_id: str, n_episodes: int, seed: int) -> float:
+    env = gym.make(env_id)
+    wins = 0
+    for i in range(n_episodes):
+        obs, _ = env.reset(seed=10_000 + seed * 1000 + i)
+        done, info = False, {}
+        while not done:
+            action, _ = model.predict(obs, deterministic=True)
+            obs, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+        wins += bool(info.get("is_success", False))
+    return wins / n_episodes
+
+
+def run_finereach(seed: int, levels: int, bins: int, args: argparse.Namespace) -> dict[str, Any]:
+    env_id = "C2F/FineReach-v0"
+    demos = toy.fine_reach_demos(args.demos, seed=1000 * seed)
+    model = CQN(
+        "MlpPolicy",
+        env_id,
+        levels=levels,
+        bins=bins,
+        demonstrations=demos,
+        batch_size=128,
+        demo_batch_size=128,
+        learning_rate=1e-4,
+        learning_starts=0,
+        policy_kwargs={"net_arch": [256, 256]},
+        seed=seed,
+    )
+    start = time.perf_counter()
+    curve = []
+    model.pretrain(args.pretrain_steps)
+    curve.append({"env_steps": 0, "success": success_rate(model, env_id, args.eval_episodes, seed)})
+    chunk = args.timesteps // 4
+    for _ in range(4):
+        model.learn(chunk, reset_num_timesteps=False)
+        curve.append({"env_steps": model.num_timesteps, "success": success_rate(model, env_id, args.eval_episodes, seed)})
+    return {
+        "seed": seed,
+        "levels": levels,
+        "bins": bins,
+        "curve": curve,
+        "final_success": curve[-1]["success"],
+        "wall_s": round(time.perf_counter() - start, 1),
+        "relabelled_episodes": model.replay_buffer.n_relabelled,
+    }
+
+
+def run_pendulum(seed: int, args: argparse.Namespace) -> dict[str, Any]:
+    model = CQN(
+        "MlpPolicy",
+        "Pendulum-v1",
+        v_min=-150.0,
+        v_max=0.0,
+        learning_rate=3e-4,
+        weight_decay=0.0,
+        batch_size=256,
+        demo_batch_size=0,
+        rl_coef=1.0,
+        bc_loss="none",
+        act_with="online",
+        exploration_std=0.1,
+        tau=0.01,
+        learning_starts=1000,
+        policy_kwargs={"net_arch": [256, 256]},
+        seed=seed,
+    )
+    start = time.perf_counter()
+    curve = []
+    chunk = args.timesteps // 5
+    for _ in range(5):
+        model.learn(chunk, reset_num_timesteps=False)
+        mean, std = evaluate_policy(model, gym.make("Pendulum-v1"), n_eval_episodes=args.eval_episodes, deterministic=True)
+        curve.append({"env_steps": model.num_timesteps, "return_mean": float(mean), "return_std": float(std)})
+    return {"seed": seed, "curve": curve, "final_return": curve[-1]["return_mean"],
+            "wall_s": round(time.perf_counter() - start, 1)}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--task", choices=["finereach", "pendulum"], required=True)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--timesteps", type=int, default=None)
+    parser.add_argument("--pretrain-steps", type=int, default=3000)
+    parser.add_argument("--demos", type=int, default=20)
+    parser.add_argument("--eval-episodes", type=int, default=None)
+    parser.add_argument("--threads", type=int, default=1)
+    args = parser.parse_args()
+    th.set_num_threads(args.threads)
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    runs: list[dict[str, Any]] = []
+    if args.task == "finereach":
+        args.timesteps = args.timesteps or 4000
+        args.eval_episodes = args.eval_episodes or 50
+        for seed in args.seeds:
+            for levels in (3, 1):
+                runs.append(run_finereach(seed, levels, 5, args))
+                print(json.dumps(runs[-1]), flush=True)
+        summary = {
+            f"{levels}x5": {
+                "final_success_mean": float(np.mean([r["final_success"] for r in runs if r["levels"] == levels])),
+                "final_success_per_seed": [r["final_success"] for r in runs if r["levels"] == levels],
+            }
+            for levels in (3, 1)
+        }
+    else:
+        args.timesteps = args.timesteps or 15000
+        args.eval_episodes = args.eval_episodes or 10
+        for seed in args.seeds:
+            runs.append(run_pendulum(seed, args))
+            print(json.dumps(runs[-1]), flush=True)
+        summary = {"final_return_per_seed": [r["final_return"] for r in runs],
+                   "final_return_mean": float(np.mean([r["final_return"] for r in runs]))}
+    out = {"task": args.task, "args": vars(args), "summary": summary, "runs": runs,
+           "torch_threads": th.get_num_threads()}
+    path = RESULTS / f"learning_{args.task}.json"
+    path.write_text(json.dumps(out, indent=2))
+    print(json.dumps(summary, indent=2))
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,121 @@
+"""Small simulator-free tasks with scripted experts, for tests, quick starts and benchmarks.
+
+``C2F/FineReach-v0``: a point in ``[-1, 1]^D`` moves by ``step_size * action`` per step and must
+end within ``tolerance`` (per dimension) of a random target; reward 1 on success, which
+terminates the episode, 0 otherwise. With ``step_size=0.1`` and ``tolerance=0.005`` the last
+move must be accurate to 0.05 in action units: a single level of 5 bins (a 0.4 grid) rarely
+gets there, three levels of 5 bins (a 0.016 grid) always can. This is the kind of task where
+coarse-to-fine resolution matters (CQN paper, Table 1a).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+
+class FineReachEnv(gym.Env):
+    """Sparse-reward precision reaching.
+
+    Observation: ``[position (D), target - position (D)]``.
+
+    :param dim: number of action dimensions ``D``
+    :param step_size: displacement per unit action
+    :param tolerance: success when ``|target - position| < tolerance`` in every dimension
+    :param max_episode_steps: documented limit (the registered env wraps it in a TimeLimit)
+    """
+
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        dim: int = 2,
+        step_size: float = 0.1,
+        tolerance: float = 0.005,
+        max_episode_steps: int = 50,
+        render_mode: str | None = None,
+    ):
+        self.render_mode = render_mode
+        self.dim, self.step_size, self.tolerance = dim, step_size, tolerance
+        self.max_episode_steps = max_episode_steps
+        self.observation_space = spaces.Box(-2.0, 2.0, shape=(2 * dim,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(dim,), dtype=np.float32)
+        self._pos = np.zeros(dim)
+        self._target = np.zeros(dim)
+
+    def _obs(self) -> np.ndarray:
+        return np.concatenate([self._pos, self._target - self._pos]).astype(np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        self._pos = self.np_random.uniform(-0.5, 0.5, self.dim)
+        self._target = self.np_random.uniform(-0.8, 0.8, self.dim)
+        return self._obs(), {"is_success": False}
+
+    def step(self, action: np.ndarray):
+        action = np.clip(np.asarray(action, dtype=np.float64).reshape(self.dim), -1.0, 1.0)
+        self._pos = np.clip(self._pos + self.step_size * action, -1.0, 1.0)
+        success = bool(np.all(np.abs(self._target - self._pos) < self.tolerance))
+        return self._obs(), float(success), success, False, {"is_success": success}
+
+    def render(self) -> np.ndarray:
+        """A 64x64 top view of the first two dimensions: the point in white, the target in red."""
+        img = np.zeros((64, 64, 3), dtype=np.uint8)
+        for xy, colour in ((self._target, (255, 0, 0)), (self._pos, (255, 255, 255))):
+            col, row = (np.clip((xy[:2] + 1) / 2 * 63, 0, 63)).astype(int).tolist() + [0] * (2 - min(2, self.dim))
+            img[max(row - 1, 0) : row + 2, max(col - 1, 0) : col + 2] = colour
+        return img
+
+    def expert_action(self) -> np.ndarray:
+        """Move straight to the target, as far as one step allows."""
+        return np.clip((self._target - self._pos) / self.step_size, -1.0, 1.0).astype(np.float32)
+
+
+def fine_reach_demos(n_episodes: int, seed: int = 0, **env_kwargs: Any) -> list[dict[str, Any]]:
+    """Successful scripted episodes of ``C2F/FineReach-v0`` (Minari layout)."""
+    env = gym.make("C2F/FineReach-v0", **env_kwargs)
+    expert = env.unwrapped
+    assert isinstance(expert, FineReachEnv)
+    episodes: list[dict[str, Any]] = []
+    ep_seed = seed
+    while len(episodes) < n_episodes:
+        obs, _ = env.reset(seed=ep_seed)
+        observations, actions, rewards, terms, truncs, successes = [obs], [], [], [], [], []
+        done = False
+        while not done:
+            action = expert.expert_action()
+            obs, reward, terminated, truncated, info = env.step(action)
+            observations.append(obs)
+            actions.append(action)
+            rewards.append(reward)
+            terms.append(terminated)
+            truncs.append(truncated)
+            successes.append(info["is_success"])
+            done = terminated or truncated
+        if successes[-1]:
+            episodes.append(
+                {
+                    "observations": np.stack(observations),
+                    "actions": np.stack(actions),
+                    "rewards": np.asarray(rewards, dtype=np.float32),
+                    "terminations": np.asarray(terms),
+                    "truncations": np.asarray(truncs),
+                    "infos": {"is_success": np.asarray(successes)},
+                    "seed": ep_seed,
+                }
+            )
+        ep_seed += 1
+    env.close()
+    return episodes
+
+
+def register_toy_envs() -> None:
+    """Register the toy tasks (idempotent)."""
+    if "C2F/FineReach-v0" not in gym.registry:
+        gym.register("C2F/FineReach-v0", entry_point="c2f_envs.toy:FineReachEnv", max_episode_steps=50)
+
+
+register_toy_envs()

@@ -1,0 +1,20 @@
+"""sb3-c2f: coarse-to-fine value-based RL (CQN, ARSQ) for Stable-Baselines3.
+
+Importing this package does not import any simulator.
+"""
+
+from sb3_c2f.common.buffers import DemoDictReplayBuffer, DemoReplayBuffer
+from sb3_c2f.common.demos import load_episodes, save_episodes
+from sb3_c2f.common.wrappers import DemoActionScaling
+from sb3_c2f.cqn import CQN
+from sb3_c2f.version import __version__
+
+__all__ = [
+    "CQN",
+    "DemoActionScaling",
+    "DemoDictReplayBuffer",
+    "DemoReplayBuffer",
+    "__version__",
+    "load_episodes",
+    "save_episodes",
+]

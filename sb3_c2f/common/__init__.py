@@ -1,0 +1,1 @@
+"""Mechanisms shared by the coarse-to-fine algorithms."""

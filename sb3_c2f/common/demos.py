@@ -1,0 +1,231 @@
+"""Demonstration episodes: the Minari episode layout, validation against an env, and storage.
+
+An episode is a dict with
+
+- ``observations``: ``T + 1`` rows (an array, or a dict of arrays for Dict spaces),
+- ``actions``: ``[T, act_dim]`` in env units,
+- ``rewards``, ``terminations``, ``truncations``: ``[T]``,
+- optional ``infos`` (dict of ``[T]`` arrays, e.g. ``is_success``) and ``seed`` (the reset seed).
+
+The project's own on-disk format is one compressed ``.npz`` per dataset, written
+atomically (:func:`save_episodes` / :func:`load_episodes`). Minari datasets are read by
+:func:`load_minari` when the optional ``datasets`` extra is installed.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any, Union
+
+import numpy as np
+from gymnasium import spaces
+
+Episode = dict[str, Any]
+DemoSource = Union[str, os.PathLike, Sequence[Episode]]
+
+_REQUIRED = ("observations", "actions", "rewards", "terminations", "truncations")
+_FORMAT_VERSION = 1
+
+
+def _obs_len(obs: Any) -> int:
+    if isinstance(obs, Mapping):
+        lengths = {len(v) for v in obs.values()}
+        if len(lengths) != 1:
+            raise ValueError(f"Observation keys of an episode have different lengths: {sorted(lengths)}")
+        return lengths.pop()
+    return len(obs)
+
+
+def episode_length(episode: Episode) -> int:
+    return len(episode["actions"])
+
+
+def validate_episode(episode: Episode, index: int = 0) -> None:
+    """Check that ``episode`` follows the Minari layout (``T + 1`` observations, ``T`` of the rest)."""
+    if not isinstance(episode, Mapping):
+        raise TypeError(f"Episode {index} must be a dict with keys {_REQUIRED}, got {type(episode).__name__}")
+    missing = [k for k in _REQUIRED if k not in episode]
+    if missing:
+        raise ValueError(f"Episode {index} lacks {missing}; an episode needs {list(_REQUIRED)} (Minari layout)")
+    t = episode_length(episode)
+    if t == 0:
+        raise ValueError(f"Episode {index} has no transitions")
+    if _obs_len(episode["observations"]) != t + 1:
+        raise ValueError(
+            f"Episode {index} has {t} actions but {_obs_len(episode['observations'])} observations; "
+            f"it needs T + 1 = {t + 1} observations (the final observation included)"
+        )
+    for key in ("rewards", "terminations", "truncations"):
+        if len(episode[key]) != t:
+            raise ValueError(f"Episode {index}: {key} has {len(episode[key])} rows, expected {t} (one per action)")
+
+
+def match_observations(obs: Any, space: spaces.Space, index: int = 0) -> Any:
+    """Return the episode observations in the layout of ``space``.
+
+    Images recorded channel-last (as envs emit them) are transposed when ``space`` is the
+    channel-first space that SB3's ``VecTransposeImage`` produces. Anything else that does
+    not match raises a ``ValueError`` naming the key and both shapes.
+    """
+    if isinstance(space, spaces.Dict):
+        if not isinstance(obs, Mapping):
+            raise ValueError(f"Episode {index}: the env has Dict observations {list(space.spaces)}, the demo has an array")
+        missing = sorted(set(space.spaces) - set(obs))
+        if missing:
+            raise ValueError(f"Episode {index}: demo observations lack keys {missing} of the env's Dict space")
+        return {k: _match_box(np.asarray(obs[k]), sub, index, k) for k, sub in space.spaces.items()}
+    if isinstance(obs, Mapping):
+        raise ValueError(f"Episode {index}: the demo has Dict observations {list(obs)}, the env has {space}")
+    return _match_box(np.asarray(obs), space, index, None)
+
+
+def _match_box(arr: np.ndarray, space: spaces.Space, index: int, key: str | None) -> np.ndarray:
+    shape = tuple(space.shape or ())
+    where = f"observation key {key!r}" if key is not None else "observations"
+    if arr.shape[1:] == shape:
+        return arr.astype(space.dtype, copy=False)
+    if len(shape) == 3 and arr.ndim == 4 and arr.shape[1:] == (shape[1], shape[2], shape[0]):
+        return np.ascontiguousarray(arr.transpose(0, 3, 1, 2)).astype(space.dtype, copy=False)
+    raise ValueError(
+        f"Episode {index}: {where} have shape {arr.shape[1:]} per step but the env expects {shape}. "
+        "Record the demonstrations with the same observation settings (obs mode, cameras, image size, frame stack)."
+    )
+
+
+def check_actions(actions: np.ndarray, space: spaces.Box, index: int = 0) -> np.ndarray:
+    """Actions as float32 ``[T, act_dim]`` inside ``space`` (a small tolerance is clipped)."""
+    actions = np.asarray(actions, dtype=np.float32)
+    if actions.ndim == 1 and space.shape == (1,):
+        actions = actions[:, None]
+    if actions.shape[1:] != space.shape:
+        raise ValueError(
+            f"Episode {index}: actions have shape {actions.shape[1:]} per step but the env's action space is {space}"
+        )
+    span = space.high - space.low
+    outside = (actions < space.low - 1e-3 * span) | (actions > space.high + 1e-3 * span)
+    if outside.any():
+        raise ValueError(
+            f"Episode {index}: {int(outside.any(axis=1).sum())} demo actions lie outside the env's action bounds "
+            f"[{space.low}, {space.high}]. Wrap the env with DemoActionScaling or record demos in the same control mode."
+        )
+    return np.clip(actions, space.low, space.high)
+
+
+def is_successful(episode: Episode) -> bool:
+    """An episode counts as a success if it terminated with ``info['is_success']``/``['success']`` set,
+    or (without infos) ended in a termination with positive reward."""
+    infos = episode.get("infos") or {}
+    for key in ("is_success", "success"):
+        if key in infos and len(infos[key]) > 0:
+            return bool(np.asarray(infos[key])[-1])
+    return bool(np.asarray(episode["terminations"])[-1]) and float(np.asarray(episode["rewards"])[-1]) > 0
+
+
+# --- storage ------------------------------------------------------------------------------
+
+
+def save_episodes(path: str | os.PathLike, episodes: Sequence[Episode]) -> Path:
+    """Write episodes to one compressed ``.npz`` file, atomically (a temp file then rename).
+
+    :return: the path written (``.npz`` appended if missing)
+    """
+    path = Path(path)
+    if path.suffix != ".npz":
+        path = path.with_suffix(path.suffix + ".npz")
+    arrays: dict[str, np.ndarray] = {"format_version": np.array(_FORMAT_VERSION), "n_episodes": np.array(len(episodes))}
+    for i, ep in enumerate(episodes):
+        validate_episode(ep, i)
+        for key, value in ep.items():
+            if key == "seed":
+                arrays[f"ep{i}/seed"] = np.array(-1 if value is None else int(value))
+            elif isinstance(value, Mapping):
+                for sub, arr in value.items():
+                    arrays[f"ep{i}/{key}/{sub}"] = np.asarray(arr)
+            else:
+                arrays[f"ep{i}/{key}"] = np.asarray(value)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez_compressed(f, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def load_episodes(path: str | os.PathLike) -> list[Episode]:
+    """Read a file written by :func:`save_episodes`."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"No demonstration file at {path}")
+    with np.load(path, allow_pickle=False) as data:
+        if "n_episodes" not in data:
+            raise ValueError(f"{path} is not a demonstration file written by sb3_c2f.common.demos.save_episodes")
+        episodes: list[Episode] = [{} for _ in range(int(data["n_episodes"]))]
+        for name in data.files:
+            if not name.startswith("ep"):
+                continue
+            head, *rest = name.split("/")
+            ep = episodes[int(head[2:])]
+            if rest == ["seed"]:
+                seed = int(data[name])
+                ep["seed"] = None if seed < 0 else seed
+            elif len(rest) == 1:
+                ep[rest[0]] = data[name]
+            else:
+                ep.setdefault(rest[0], {})[rest[1]] = data[name]
+    return episodes
+
+
+def load_minari(dataset_id: str) -> list[Episode]:
+    """Episodes of a local Minari dataset (needs the ``datasets`` extra)."""
+    try:
+        import minari
+    except ImportError as exc:  # pragma: no cover - optional extra
+        raise ImportError(
+            f"Loading the Minari dataset {dataset_id!r} needs minari: pip install 'sb3-c2f[datasets]'"
+        ) from exc
+    dataset = minari.load_dataset(dataset_id)
+    episodes = []
+    for ep in dataset.iterate_episodes():
+        episodes.append(
+            {
+                "observations": ep.observations,
+                "actions": ep.actions,
+                "rewards": ep.rewards,
+                "terminations": ep.terminations,
+                "truncations": ep.truncations,
+                "infos": ep.infos if isinstance(ep.infos, dict) else {},
+                "seed": None,
+            }
+        )
+    return episodes
+
+
+def resolve_demonstrations(source: DemoSource | None) -> list[Episode]:
+    """Turn a ``demonstrations=`` argument into a list of episodes.
+
+    :param source: a list of episode dicts, a path to a file from :func:`save_episodes`,
+        or ``"minari:<dataset_id>"`` for a Minari dataset
+    """
+    if source is None:
+        return []
+    if isinstance(source, str | os.PathLike):
+        text = os.fspath(source)
+        if text.startswith("minari:"):
+            return load_minari(text[len("minari:") :])
+        return load_episodes(text)
+    if isinstance(source, Mapping):
+        raise TypeError("demonstrations must be a list of episode dicts (or a path), not a single dict")
+    episodes = list(source) if isinstance(source, Iterable) else None
+    if episodes is None:
+        raise TypeError(f"demonstrations must be a list of episodes or a path, got {type(source).__name__}")
+    for i, ep in enumerate(episodes):
+        validate_episode(ep, i)
+    return episodes

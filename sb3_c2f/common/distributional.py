@@ -1,0 +1,58 @@
+"""Categorical (C51) value distributions.
+
+Reference: Bellemare et al., "A Distributional Perspective on Reinforcement Learning"
+(2017), algorithm 1; used by CQN (Seo et al., 2024) for its critic.
+"""
+
+from __future__ import annotations
+
+import torch as th
+
+
+def make_support(v_min: float, v_max: float, num_atoms: int, device: th.device | str = "cpu") -> th.Tensor:
+    """Atoms ``linspace(v_min, v_max, num_atoms)``."""
+    if not v_max > v_min:
+        raise ValueError(f"v_max must be larger than v_min, got v_min={v_min}, v_max={v_max}")
+    if num_atoms < 2:
+        raise ValueError(f"A categorical distribution needs num_atoms >= 2, got {num_atoms}")
+    return th.linspace(v_min, v_max, num_atoms, device=device)
+
+
+def expectation(probs: th.Tensor, support: th.Tensor) -> th.Tensor:
+    """Mean of distributions ``[..., atoms]`` on ``support``."""
+    return (probs * support).sum(dim=-1)
+
+
+def project(
+    probs: th.Tensor,
+    support: th.Tensor,
+    rewards: th.Tensor,
+    discounts: th.Tensor,
+) -> th.Tensor:
+    """Project ``r + discount * Z`` back onto the fixed support.
+
+    Values outside ``[v_min, v_max]`` are clipped to the nearest end atom; mass is split
+    between the two neighbouring atoms linearly, so mass is conserved and a target that
+    falls exactly on an atom lands there whole.
+
+    :param probs: next-state distributions ``[N, atoms]``
+    :param support: ``[atoms]``
+    :param rewards: ``[N]`` (n-step returns)
+    :param discounts: ``[N]``, ``gamma**n * (1 - terminal)``
+    :return: projected distributions ``[N, atoms]``
+    """
+    n_atoms = support.shape[0]
+    v_min, v_max = support[0], support[-1]
+    delta = (v_max - v_min) / (n_atoms - 1)
+    tz = (rewards.unsqueeze(-1) + discounts.unsqueeze(-1) * support).clamp(v_min, v_max)
+    b = ((tz - v_min) / delta).clamp(0, n_atoms - 1)
+    # Snap float noise so that on-grid targets put all their mass on one atom.
+    b_round = b.round()
+    b = th.where((b - b_round).abs() < 1e-4, b_round, b)
+    lower = b.floor().long()
+    upper = (lower + 1).clamp(max=n_atoms - 1)
+    frac_upper = b - lower.to(b.dtype)
+    out = th.zeros_like(probs)
+    out.scatter_add_(-1, lower, probs * (1.0 - frac_upper))
+    out.scatter_add_(-1, upper, probs * frac_upper)
+    return out

@@ -1,0 +1,294 @@
+"""Base class of the coarse-to-fine algorithms: demonstrations, pretraining, analysis and safe saving.
+
+CQN and ARSQ differ only in their networks and losses; everything around them
+(demo loading and validation, the demo-augmented buffer, warm-up quantisation,
+``pretrain``, ``q_value``, atomic save) lives here.
+"""
+
+from __future__ import annotations
+
+import io
+import pathlib
+import warnings
+from collections.abc import Iterable
+from typing import Any, TypeVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.base_class import maybe_make_env
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.save_util import save_to_pkl
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import configure_logger
+from tqdm.auto import tqdm
+
+from sb3_c2f.common.buffers import DemoDictReplayBuffer, DemoReplayBuffer
+from sb3_c2f.common.demos import DemoSource, check_actions, match_observations, resolve_demonstrations
+from sb3_c2f.common.policies import C2FPolicy, check_policy_space
+from sb3_c2f.common.utils import atomic_write
+
+SelfC2F = TypeVar("SelfC2F", bound="C2FOffPolicyAlgorithm")
+
+
+def check_action_space(space: spaces.Space) -> None:
+    """Coarse-to-fine discretisation needs a Box with finite bounds."""
+    if not isinstance(space, spaces.Box):
+        raise ValueError(
+            f"Coarse-to-fine algorithms need a continuous Box action space, got {space}. "
+            "For discrete actions use SB3's DQN or QR-DQN."
+        )
+    if not (np.all(np.isfinite(space.low)) and np.all(np.isfinite(space.high))):
+        raise ValueError(
+            f"The action space {space} has infinite bounds; coarse-to-fine discretisation needs finite bounds. "
+            "Wrap the env with gymnasium.wrappers.ClipAction or RescaleAction."
+        )
+
+
+class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
+    """Off-policy algorithm with coarse-to-fine actions and a demo-augmented replay buffer.
+
+    :param demonstrations: episodes (Minari layout), a path written by
+        :func:`sb3_c2f.common.demos.save_episodes`, or ``"minari:<id>"``; they go into the
+        demo store (and the online store) when the model is set up
+    :param demo_batch_size: demo rows per batch, on top of ``batch_size`` online rows
+    :param demo_buffer_size: capacity of the demo store (default: ``buffer_size``)
+    :param n_steps: n-step return length
+    :param relabel_successes: copy successful online episodes into the demo store
+    """
+
+    policy: C2FPolicy
+    replay_buffer: DemoReplayBuffer
+
+    def __init__(
+        self,
+        policy: str | type[C2FPolicy],
+        env: GymEnv | str | None,
+        learning_rate: float | Schedule,
+        buffer_size: int,
+        learning_starts: int,
+        batch_size: int,
+        tau: float,
+        gamma: float,
+        train_freq: int | tuple[int, str],
+        gradient_steps: int,
+        demonstrations: DemoSource | None = None,
+        demo_batch_size: int = 256,
+        demo_buffer_size: int | None = None,
+        n_steps: int = 1,
+        relabel_successes: bool = True,
+        replay_buffer_class: type[ReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+    ) -> None:
+        if env is not None:
+            # Check before SB3's assertion so that the user gets an actionable message.
+            env = maybe_make_env(env, verbose)
+            check_action_space(env.action_space)  # type: ignore[union-attr]
+        super().__init__(
+            policy,
+            env,  # type: ignore[arg-type]
+            learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            action_noise=None,
+            replay_buffer_class=replay_buffer_class,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            optimize_memory_usage=False,
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            seed=seed,
+            support_multi_env=True,
+            sde_support=False,
+            supported_action_spaces=(spaces.Box,),
+        )
+        # SB3 would build its own NStepReplayBuffer from n_steps; our buffer takes it instead.
+        self.n_steps = n_steps
+        self.demonstrations = demonstrations
+        self.demo_batch_size = demo_batch_size
+        self.demo_buffer_size = demo_buffer_size
+        self.relabel_successes = relabel_successes
+        self._policy_alias = policy if isinstance(policy, str) else None
+
+    # --- set-up -------------------------------------------------------------------------------
+    def _setup_model(self) -> None:
+        check_action_space(self.action_space)
+        if self._policy_alias is not None:
+            check_policy_space(self._policy_alias, self.observation_space)
+        if self.replay_buffer_class is None:
+            dict_obs = isinstance(self.observation_space, spaces.Dict)
+            self.replay_buffer_class = DemoDictReplayBuffer if dict_obs else DemoReplayBuffer
+        if issubclass(self.replay_buffer_class, DemoReplayBuffer):
+            self.replay_buffer_kwargs = {
+                "demo_batch_size": self.demo_batch_size,
+                "demo_buffer_size": self.demo_buffer_size,
+                "n_steps": self.n_steps,
+                "gamma": self.gamma,
+                "relabel_successes": self.relabel_successes,
+                **self.replay_buffer_kwargs,
+            }
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*n_steps=.*is ignored because a custom")
+            super()._setup_model()
+        self._create_aliases()
+        demos = getattr(self, "demonstrations", None)
+        if demos is not None:
+            self.add_demonstrations(demos)
+            # The episodes now live in the buffer; keep the source out of saved models.
+            self.demonstrations = None
+
+    def _create_aliases(self) -> None:
+        """Expose the policy's networks as attributes (each algorithm names its own)."""
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "demonstrations"]
+
+    def add_demonstrations(self, demonstrations: DemoSource, as_demos: bool = True) -> int:
+        """Check episodes against the env's spaces and add them to the replay buffer.
+
+        Actions are given in env units; observations as the env emits them (channel-last
+        images are transposed to match SB3's channel-first image spaces).
+
+        :param demonstrations: episodes, a demo file path, or ``"minari:<id>"``
+        :param as_demos: also put them into the demo store (BC loss, demo half of each batch);
+            ``False`` adds them to the online store only (plain offline data)
+        :return: the number of episodes added
+        """
+        episodes = resolve_demonstrations(demonstrations)
+        if not episodes:
+            return 0
+        assert isinstance(self.action_space, spaces.Box)
+        prepared = []
+        for i, ep in enumerate(episodes):
+            actions = check_actions(ep["actions"], self.action_space, i)
+            prepared.append(
+                {
+                    **ep,
+                    "observations": match_observations(ep["observations"], self.observation_space, i),
+                    "actions": self.policy.scale_action(actions),
+                }
+            )
+        self.replay_buffer.add_episodes(prepared, as_demos=as_demos)
+        return len(prepared)
+
+    # --- acting -------------------------------------------------------------------------------
+    def _sample_action(
+        self,
+        learning_starts: int,
+        action_noise: ActionNoise | None = None,
+        n_envs: int = 1,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        if self.num_timesteps < learning_starts:
+            uniform = np.array([self.action_space.sample() for _ in range(n_envs)])
+            # Warm-up actions go onto the bin grid so that stored actions are ones the critic can output.
+            scaled = self.policy.quantize(self.policy.scale_action(uniform))
+        else:
+            assert self._last_obs is not None, "self._last_obs was not set"
+            unscaled, _ = self.predict(self._last_obs, deterministic=False)
+            scaled = self.policy.scale_action(unscaled)
+        return self.policy.unscale_action(scaled), scaled
+
+    def _setup_learn(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        reset_num_timesteps: bool = True,
+        tb_log_name: str = "run",
+        progress_bar: bool = False,
+    ) -> tuple[int, BaseCallback]:
+        if reset_num_timesteps or self._last_obs is None:
+            # The envs are about to be reset: episodes in progress must not be linked to the new ones.
+            self.replay_buffer.end_episodes()
+        if self.replay_buffer.n_envs != self.n_envs:
+            self.replay_buffer.n_envs = self.n_envs
+            self.replay_buffer.end_episodes()
+        return super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+
+    # --- offline phase and analysis -------------------------------------------------------------
+    def pretrain(
+        self: SelfC2F,
+        gradient_steps: int,
+        batch_size: int | None = None,
+        progress_bar: bool = False,
+        log_interval: int = 1000,
+    ) -> SelfC2F:
+        """Run ``gradient_steps`` updates on what the buffer holds, before any interaction.
+
+        Works on a freshly built model: demos, offline episodes added with
+        :meth:`add_demonstrations`, a loaded replay buffer, or any mix of them.
+
+        :param gradient_steps: number of updates
+        :param batch_size: online rows per batch (default: ``self.batch_size``)
+        :param progress_bar: show a progress bar
+        :param log_interval: dump the logger every this many updates
+        """
+        if self.replay_buffer.size() == 0 and self.replay_buffer.n_demo_rows == 0:
+            raise RuntimeError(
+                "pretrain() needs data: pass demonstrations=..., call add_demonstrations(...) "
+                "or load_replay_buffer(...) first"
+            )
+        if getattr(self, "_logger", None) is None:
+            self._logger = configure_logger(self.verbose, self.tensorboard_log, "pretrain", True)
+        batch_size = batch_size or self.batch_size
+        done = 0
+        with tqdm(total=gradient_steps, disable=not progress_bar, desc="pretrain") as bar:
+            while done < gradient_steps:
+                chunk = min(log_interval, gradient_steps - done)
+                self.train(gradient_steps=chunk, batch_size=batch_size)
+                done += chunk
+                bar.update(chunk)
+                self.logger.record("pretrain/updates", done)
+                self.logger.dump(step=self._n_updates)
+        return self
+
+    def q_value(self, observation: np.ndarray | dict[str, np.ndarray], actions: np.ndarray) -> np.ndarray:
+        """Q estimates of ``actions`` (env units) in a batch of observations, one per row.
+
+        :param observation: a batch of observations (or a single one)
+        :param actions: ``[batch, *action_shape]`` in the env's units
+        :return: ``[batch]`` float array
+        """
+        self.policy.set_training_mode(False)
+        obs_tensor, _ = self.policy.obs_to_tensor(observation)
+        assert self.action_space.shape is not None
+        acts = np.asarray(actions, dtype=np.float32).reshape(-1, *self.action_space.shape)
+        scaled = th.as_tensor(self.policy.scale_action(acts), device=self.device).reshape(len(acts), -1)
+        with th.no_grad():
+            q = self.policy.q_value(obs_tensor, scaled)
+        return q.cpu().numpy().reshape(-1)
+
+    # --- saving ---------------------------------------------------------------------------------
+    def save(
+        self,
+        path: str | pathlib.Path | io.BufferedIOBase,
+        exclude: Iterable[str] | None = None,
+        include: Iterable[str] | None = None,
+    ) -> None:
+        """SB3's ``save``, written atomically when ``path`` is a file name."""
+        if isinstance(path, io.BufferedIOBase):
+            super().save(path, exclude, include)
+        else:
+            atomic_write(path, "zip", lambda f: OffPolicyAlgorithm.save(self, f, exclude, include))
+
+    def save_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
+        """Pickle the replay buffer (online and demo stores), atomically when ``path`` is a file name."""
+        if isinstance(path, io.BufferedIOBase):
+            save_to_pkl(path, self.replay_buffer, self.verbose)
+        else:
+            atomic_write(path, "pkl", lambda f: save_to_pkl(f, self.replay_buffer, self.verbose))

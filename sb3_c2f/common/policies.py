@@ -1,0 +1,117 @@
+"""Base policy of the coarse-to-fine algorithms: features, action coding and SB3 plumbing."""
+
+from __future__ import annotations
+
+from abc import abstractmethod
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.preprocessing import is_image_space
+from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+
+from sb3_c2f.common.c2f import CoarseToFine
+from sb3_c2f.common.networks import C2FFeaturesExtractor
+
+
+class C2FPolicy(BasePolicy):
+    """Shared part of CQN and ARSQ policies.
+
+    One features extractor (per-camera CNNs and trunks) feeds every head of the
+    algorithm, online and target alike, so that images are encoded once per observation.
+    Actions are the centroids of the finest coarse-to-fine cell, in ``[-1, 1]``
+    (``squash_output=True``: ``predict`` maps them to the env's bounds).
+
+    :param observation_space: observation space
+    :param action_space: bounded Box action space
+    :param lr_schedule: learning-rate schedule
+    :param levels: coarse-to-fine levels
+    :param bins: bins per level
+    :param features_extractor_class: features extractor
+    :param features_extractor_kwargs: its keyword arguments
+    :param normalize_images: divide images by 255
+    :param optimizer_class: optimizer (AdamW in both papers)
+    :param optimizer_kwargs: its keyword arguments
+    """
+
+    features_extractor: C2FFeaturesExtractor
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Box,
+        lr_schedule: Schedule,
+        levels: int = 3,
+        bins: int = 5,
+        features_extractor_class: type[C2FFeaturesExtractor] = C2FFeaturesExtractor,
+        features_extractor_kwargs: dict[str, Any] | None = None,
+        normalize_images: bool = True,
+        optimizer_class: type[th.optim.Optimizer] = th.optim.AdamW,
+        optimizer_kwargs: dict[str, Any] | None = None,
+    ) -> None:
+        super().__init__(
+            observation_space,
+            action_space,
+            features_extractor_class,
+            features_extractor_kwargs or {},
+            optimizer_class=optimizer_class,
+            optimizer_kwargs=optimizer_kwargs or {},
+            squash_output=True,
+            normalize_images=normalize_images,
+        )
+        self.action_dim = int(np.prod(action_space.shape))
+        self.levels = levels
+        self.bins = bins
+        self.c2f = CoarseToFine(levels, bins, self.action_dim)
+        self.features_extractor = self.make_features_extractor()  # type: ignore[assignment]
+        self.features_dim = self.features_extractor.features_dim
+
+    @property
+    def image_keys(self) -> list[str]:
+        """Observation keys holding images ("" for a Box image space), for augmentation."""
+        space = self.observation_space
+        if isinstance(space, spaces.Dict):
+            return [k for k, s in space.spaces.items() if is_image_space(s, check_channels=False)]
+        return [""] if is_image_space(space, check_channels=False) else []
+
+    def extract(self, obs: PyTorchObs) -> th.Tensor:
+        """Features of a preprocessed batch of observations."""
+        return self.extract_features(obs, self.features_extractor)
+
+    def quantize(self, scaled_actions: np.ndarray) -> np.ndarray:
+        """Map actions in ``[-1, 1]`` to the centroid of their finest cell (numpy in, numpy out)."""
+        flat = th.as_tensor(np.asarray(scaled_actions, dtype=np.float32)).reshape(-1, self.action_dim)
+        return self.c2f.quantize(flat).numpy().reshape(np.shape(scaled_actions))
+
+    @abstractmethod
+    def q_value(self, obs: PyTorchObs, actions: th.Tensor) -> th.Tensor:
+        """One Q estimate per row for actions in ``[-1, 1]``; defined by each algorithm."""
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            levels=self.levels,
+            bins=self.bins,
+            features_extractor_class=self.features_extractor_class,
+            features_extractor_kwargs=self.features_extractor_kwargs,
+            normalize_images=self.normalize_images,
+            optimizer_class=self.optimizer_class,
+            optimizer_kwargs=self.optimizer_kwargs,
+            lr_schedule=self._dummy_schedule,
+        )
+        return data
+
+
+def check_policy_space(policy_name: str, observation_space: spaces.Space) -> None:
+    """Clear errors when a policy alias does not fit the observation space."""
+    if policy_name == "CnnPolicy" and not is_image_space(observation_space, check_channels=False):
+        raise ValueError(
+            f"CnnPolicy needs an image observation space (uint8, 3-D), got {observation_space}. "
+            "Use 'MlpPolicy' for state vectors or 'MultiInputPolicy' for Dict observations."
+        )
+    if policy_name == "MultiInputPolicy" and not isinstance(observation_space, spaces.Dict):
+        raise ValueError(f"MultiInputPolicy needs a Dict observation space, got {observation_space}. Use 'MlpPolicy'.")
+    if policy_name == "MlpPolicy" and isinstance(observation_space, spaces.Dict):
+        raise ValueError("MlpPolicy does not take Dict observations: use 'MultiInputPolicy'.")

@@ -1,0 +1,222 @@
+"""CQN policies: a level-conditioned dueling C51 critic shared by all levels and dimensions.
+
+Reference: Seo et al., "Continuous Control with Coarse-to-fine Reinforcement Learning"
+(CQN, 2024), section 3 and appendix B.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+from torch import nn
+from torch.nn import functional as F
+
+from sb3_c2f.common.c2f import pick_bins, refine
+from sb3_c2f.common.distributional import expectation, make_support
+from sb3_c2f.common.networks import C2FFeaturesExtractor, mlp, orthogonal_init
+from sb3_c2f.common.policies import C2FPolicy
+
+
+def gather_bins(values: th.Tensor, indices: th.Tensor) -> th.Tensor:
+    """Select one bin per ``(row, level, dim)``: ``[N, L, D, B, ...]`` and ``[N, L, D]`` -> ``[N, L, D, ...]``."""
+    idx = indices.view(*indices.shape, 1, *([1] * (values.dim() - 4)))
+    idx = idx.expand(*indices.shape, 1, *values.shape[4:])
+    return values.gather(3, idx).squeeze(3)
+
+
+class CQNCritic(nn.Module):
+    """Critic for every level: ``[features, previous-level centroids, level one-hot]`` -> logits.
+
+    :param features_dim: width of the observation features
+    :param action_dim: ``D``
+    :param levels: ``L``
+    :param bins: ``B``
+    :param num_atoms: atoms per distribution (1: a scalar Q per bin)
+    :param net_arch: hidden widths of the bias-free LayerNorm/SiLU MLP
+    :param dueling: ``q = V + A - mean_bins(A)`` on logits
+    """
+
+    def __init__(
+        self,
+        features_dim: int,
+        action_dim: int,
+        levels: int,
+        bins: int,
+        num_atoms: int,
+        net_arch: list[int],
+        dueling: bool = True,
+    ) -> None:
+        super().__init__()
+        self.action_dim, self.levels, self.bins, self.num_atoms = action_dim, levels, bins, num_atoms
+        self.body = mlp(features_dim + action_dim + levels, net_arch)
+        self.advantage = nn.Linear(net_arch[-1], action_dim * bins * num_atoms)
+        self.value = nn.Linear(net_arch[-1], action_dim * num_atoms) if dueling else None
+        self.apply(orthogonal_init)
+        # Zero heads: every bin starts with the same value, so acting starts uniformly random.
+        for head in (self.advantage, self.value):
+            if head is not None:
+                nn.init.zeros_(head.weight)
+                nn.init.zeros_(head.bias)
+        self.register_buffer("level_one_hot", th.eye(levels), persistent=False)
+
+    def forward(self, features: th.Tensor, prev_centroids: th.Tensor, levels: th.Tensor | slice) -> th.Tensor:
+        """Logits for the levels ``levels`` of every row.
+
+        :param features: ``[N, F]``
+        :param prev_centroids: ``[N, K, D]`` centroids before each of the ``K`` levels
+        :param levels: which ``K`` levels (index tensor or slice into ``0..L-1``)
+        :return: ``[N, K, D, B, atoms]``
+        """
+        n, k = prev_centroids.shape[:2]
+        one_hot = self.level_one_hot[levels].expand(n, k, self.levels)
+        x = th.cat([features.unsqueeze(1).expand(n, k, features.shape[1]), prev_centroids, one_hot], dim=-1)
+        h = self.body(x)
+        adv = self.advantage(h).view(n, k, self.action_dim, self.bins, self.num_atoms)
+        if self.value is None:
+            return adv
+        value = self.value(h).view(n, k, self.action_dim, 1, self.num_atoms)
+        return value + adv - adv.mean(dim=3, keepdim=True)
+
+
+class CQNPolicy(C2FPolicy):
+    """CQN policy: features, online and target critics, and greedy coarse-to-fine acting.
+
+    :param observation_space: observation space
+    :param action_space: bounded Box action space
+    :param lr_schedule: learning-rate schedule
+    :param levels: coarse-to-fine levels ``L``
+    :param bins: bins per level ``B``
+    :param num_atoms: C51 atoms (ignored when ``distributional=False``)
+    :param v_min: lowest atom
+    :param v_max: highest atom
+    :param distributional: C51 critic (paper) or a scalar Q per bin (ablation)
+    :param dueling: dueling heads over bins (paper) or plain heads (ablation)
+    :param net_arch: critic MLP widths
+    :param act_with: ``"target"`` (paper, RLBench) or ``"online"`` (DMC configs) critic for acting
+    :param exploration_std: Gaussian noise std in ``[-1, 1]`` units when acting stochastically
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Box,
+        lr_schedule: Schedule,
+        levels: int = 3,
+        bins: int = 5,
+        num_atoms: int = 51,
+        v_min: float = -1.0,
+        v_max: float = 1.0,
+        distributional: bool = True,
+        dueling: bool = True,
+        net_arch: list[int] | None = None,
+        act_with: str = "target",
+        exploration_std: float = 0.01,
+        features_extractor_class: type[C2FFeaturesExtractor] = C2FFeaturesExtractor,
+        features_extractor_kwargs: dict[str, Any] | None = None,
+        normalize_images: bool = True,
+        optimizer_class: type[th.optim.Optimizer] = th.optim.AdamW,
+        optimizer_kwargs: dict[str, Any] | None = None,
+    ) -> None:
+        super().__init__(
+            observation_space,
+            action_space,
+            lr_schedule,
+            levels=levels,
+            bins=bins,
+            features_extractor_class=features_extractor_class,
+            features_extractor_kwargs=features_extractor_kwargs,
+            normalize_images=normalize_images,
+            optimizer_class=optimizer_class,
+            optimizer_kwargs=optimizer_kwargs,
+        )
+        if act_with not in ("target", "online"):
+            raise ValueError(f"act_with must be 'target' or 'online', got {act_with!r}")
+        self.num_atoms = num_atoms
+        self.n_outputs = num_atoms if distributional else 1  # atoms per bin actually produced
+        self.v_min, self.v_max = v_min, v_max
+        self.distributional, self.dueling = distributional, dueling
+        self.net_arch = list(net_arch) if net_arch is not None else [512, 512]
+        self.act_with, self.exploration_std = act_with, exploration_std
+        self.register_buffer("support", make_support(v_min, v_max, num_atoms) if distributional else th.zeros(1))
+        self.critic = self._make_critic()
+        self.critic_target = self._make_critic()
+        self.critic_target.load_state_dict(self.critic.state_dict())
+        self.critic_target.requires_grad_(False)
+        params = [*self.features_extractor.parameters(), *self.critic.parameters()]
+        self.optimizer = self.optimizer_class(params, lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
+
+    def _make_critic(self) -> CQNCritic:
+        return CQNCritic(
+            self.features_dim, self.action_dim, self.levels, self.bins, self.n_outputs, self.net_arch, self.dueling
+        )
+
+    # --- values -------------------------------------------------------------------------------
+    def logits(self, features: th.Tensor, indices: th.Tensor, target: bool = False) -> th.Tensor:
+        """All levels in one pass, teacher-forced on ``indices`` ``[N, L, D]`` -> ``[N, L, D, B, atoms]``."""
+        critic = self.critic_target if target else self.critic
+        return critic(features, self.c2f.level_inputs(indices), slice(None))
+
+    def q_from_logits(self, logits: th.Tensor) -> th.Tensor:
+        """Expected Q per bin: ``[..., atoms]`` -> ``[...]``."""
+        if not self.distributional:
+            return logits.squeeze(-1)
+        return expectation(F.softmax(logits, dim=-1), self.support)
+
+    def zoom_in(self, features: th.Tensor, target: bool = False, random_ties: bool = True) -> th.Tensor:
+        """Greedy coarse-to-fine action selection: one critic call per level.
+
+        :return: bin indices ``[N, L, D]``
+        """
+        critic = self.critic_target if target else self.critic
+        n = features.shape[0]
+        low = th.full((n, self.action_dim), -1.0, device=features.device)
+        width = th.full_like(low, 2.0)
+        chosen = []
+        for level in range(self.levels):
+            centroid = (low + width / 2.0).unsqueeze(1)
+            q = self.q_from_logits(critic(features, centroid, slice(level, level + 1)))[:, 0]  # [N, D, B]
+            idx = pick_bins(q, random_ties)
+            chosen.append(idx)
+            low, width = refine(low, width, idx, self.bins)
+        return th.stack(chosen, dim=1)
+
+    def q_value(self, obs: PyTorchObs, actions: th.Tensor) -> th.Tensor:
+        """Factorised value (Seyde et al.): mean over dimensions of the finest level's expected Q."""
+        indices = self.c2f.encode(actions)
+        q = self.q_from_logits(gather_bins(self.logits(self.extract(obs), indices), indices))
+        return q[:, -1].mean(dim=-1)
+
+    # --- acting -------------------------------------------------------------------------------
+    def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+        features = self.extract(observation)
+        indices = self.zoom_in(features, target=self.act_with == "target", random_ties=not deterministic)
+        actions = self.c2f.decode(indices)
+        if not deterministic and self.exploration_std > 0:
+            noisy = (actions + self.exploration_std * th.randn_like(actions)).clamp(-1.0, 1.0)
+            actions = self.c2f.quantize(noisy)
+        return actions
+
+    def forward(self, obs: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+        return self._predict(obs, deterministic=deterministic)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            num_atoms=self.num_atoms,
+            v_min=self.v_min,
+            v_max=self.v_max,
+            distributional=self.distributional,
+            dueling=self.dueling,
+            net_arch=self.net_arch,
+            act_with=self.act_with,
+            exploration_std=self.exploration_std,
+        )
+        return data
+
+
+MlpPolicy = CQNPolicy
+CnnPolicy = CQNPolicy
+MultiInputPolicy = CQNPolicy

@@ -1,0 +1,192 @@
+"""SB3 conformance of the coarse-to-fine algorithms (what SB3's own suite asks of an algorithm)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch as th
+from conftest import TINY, TinyImageEnv
+from gymnasium import spaces
+from stable_baselines3.common.callbacks import EvalCallback
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+import c2f_envs.toy as toy
+from sb3_c2f import CQN
+
+ALGOS = [CQN]
+
+
+def tiny(**overrides):
+    return {**TINY, **overrides}
+
+
+def cnn_kwargs():
+    return tiny(policy_kwargs={"net_arch": [16], "features_extractor_kwargs": {"cnn_channels": (4, 4, 4, 4)}})
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_learn_mlp(algo):
+    model = algo("MlpPolicy", "Pendulum-v1", **tiny(), seed=0)
+    model.learn(60)
+    assert model._n_updates == 60 - TINY["learning_starts"]
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_learn_cnn(algo):
+    model = algo("CnnPolicy", TinyImageEnv(), **cnn_kwargs(), seed=0)
+    model.learn(30)
+    assert model.policy.image_keys == [""]
+    # VecTransposeImage made the space channel first; the buffer keeps uint8.
+    assert model.replay_buffer.online.observations.dtype == np.uint8
+    assert model.replay_buffer.online.observations.shape[1:] == (3, 36, 36)
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_learn_multi_input(algo):
+    model = algo("MultiInputPolicy", TinyImageEnv(dict_obs=True), **cnn_kwargs(), seed=0)
+    model.learn(30)
+    assert sorted(model.policy.image_keys) == ["front", "wrist"]
+    obs = model.env.reset()
+    action, _ = model.predict(obs, deterministic=True)
+    assert action.shape == (1, 2)
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_save_load_identical_predictions(algo, tmp_path):
+    env = make_vec_env("Pendulum-v1", n_envs=1, seed=0)
+    model = algo("MlpPolicy", env, **tiny(), seed=0)
+    model.learn(40)
+    obs = env.reset()
+    before = model.predict(obs, deterministic=True)[0]
+    q_before = model.q_value(obs, before)
+    model.save(tmp_path / "model")
+    assert (tmp_path / "model.zip").exists()
+    assert not list(tmp_path.glob("*.tmp"))
+    loaded = algo.load(tmp_path / "model", env=env)
+    np.testing.assert_allclose(loaded.predict(obs, deterministic=True)[0], before)
+    np.testing.assert_allclose(loaded.q_value(obs, before), q_before, rtol=1e-6)
+    loaded.learn(10, reset_num_timesteps=False)
+    # Policy-only round trip.
+    model.policy.save(tmp_path / "policy.pth")
+    policy = type(model.policy).load(tmp_path / "policy.pth")
+    np.testing.assert_allclose(policy.predict(obs, deterministic=True)[0], before)
+    with pytest.raises(RuntimeError, match="bogus"):
+        model.set_parameters({"policy": {"bogus": th.zeros(1)}}, exact_match=True)
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_replay_buffer_round_trip_keeps_demos(algo, tmp_path):
+    demos = toy.fine_reach_demos(2)
+    model = algo("MlpPolicy", "C2F/FineReach-v0", demonstrations=demos, **tiny())
+    model.learn(30)
+    n_demo, n_online = model.replay_buffer.n_demo_rows, model.replay_buffer.size()
+    model.save_replay_buffer(tmp_path / "buffer")
+    fresh = algo("MlpPolicy", "C2F/FineReach-v0", **tiny())
+    fresh.load_replay_buffer(tmp_path / "buffer.pkl")
+    assert fresh.replay_buffer.n_demo_rows == n_demo and fresh.replay_buffer.size() == n_online
+    fresh.pretrain(3)
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_predict_shapes_containment_and_vectorised(algo):
+    model = algo("MlpPolicy", "C2F/FineReach-v0", **tiny())
+    obs = model.observation_space.sample()
+    action, _ = model.predict(obs)
+    assert action.shape == (2,) and model.action_space.contains(action)
+    batch = np.stack([model.observation_space.sample() for _ in range(5)])
+    actions, _ = model.predict(batch, deterministic=True)
+    assert actions.shape == (5, 2)
+    # Actions are centroids of the finest cell.
+    np.testing.assert_allclose(model.policy.quantize(actions), actions, atol=1e-6)
+    assert model.q_value(batch, actions).shape == (5,)
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_unscaled_action_bounds(algo):
+    model = algo("CnnPolicy", TinyImageEnv(), **cnn_kwargs())
+    action, _ = model.predict(model.observation_space.sample())
+    assert np.all(np.abs(action) <= 2.0) and model.action_space.contains(action.astype(np.float32))
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_multi_env_gradient_steps_minus_one(algo):
+    env = make_vec_env("Pendulum-v1", n_envs=2, seed=0)
+    model = algo("MlpPolicy", env, **tiny(learning_starts=0, gradient_steps=-1, train_freq=3))
+    model.learn(60)
+    # Each rollout collects train_freq steps per env; gradient_steps=-1 makes one update per transition.
+    assert model._n_updates == 60
+    assert model.replay_buffer.size() == 60
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_deterministic_with_seed(algo):
+    def run():
+        model = algo("MlpPolicy", "Pendulum-v1", **tiny(), seed=3)
+        model.learn(50)
+        obs = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.5]], dtype=np.float32)
+        return model.predict(obs, deterministic=True)[0], model.replay_buffer.online.rewards[:50].copy()
+
+    a1, r1 = run()
+    a2, r2 = run()
+    np.testing.assert_array_equal(a1, a2)
+    np.testing.assert_array_equal(r1, r2)
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_warm_up_actions_are_quantised(algo):
+    model = algo("MlpPolicy", "Pendulum-v1", **tiny(learning_starts=30))
+    model.learn(25)
+    stored = model.replay_buffer.online.actions[:25]
+    np.testing.assert_allclose(model.policy.quantize(stored), stored, atol=1e-6)
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_pretrain_on_fresh_model_and_logging(algo, tmp_path):
+    demos = toy.fine_reach_demos(3)
+    model = algo("MlpPolicy", "C2F/FineReach-v0", demonstrations=demos, tensorboard_log=str(tmp_path), **tiny())
+    assert model.replay_buffer.n_demo_rows == sum(len(ep["actions"]) for ep in demos)
+    model.pretrain(5, progress_bar=True, log_interval=5)
+    assert model._n_updates == 5
+    values = model.logger.name_to_value
+    model.learn(40, progress_bar=True)
+    assert any(tmp_path.rglob("events.out.tfevents*"))
+    empty = algo("MlpPolicy", "C2F/FineReach-v0", **tiny())
+    with pytest.raises(RuntimeError, match="needs data"):
+        empty.pretrain(1)
+    del values
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_eval_callback(algo, tmp_path):
+    model = algo("MlpPolicy", "Pendulum-v1", **tiny())
+    eval_env = make_vec_env("Pendulum-v1", n_envs=1)
+    callback = EvalCallback(eval_env, eval_freq=20, n_eval_episodes=1, log_path=str(tmp_path), warn=False)
+    model.learn(40, callback=callback)
+    assert (tmp_path / "evaluations.npz").exists()
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_bad_inputs_give_clear_errors(algo):
+    with pytest.raises(ValueError, match="Box action space"):
+        algo("MlpPolicy", "CartPole-v1", **tiny())
+    with pytest.raises(ValueError, match="CnnPolicy needs an image"):
+        algo("CnnPolicy", "Pendulum-v1", **tiny())
+    with pytest.raises(ValueError, match="MultiInputPolicy"):
+        algo("MultiInputPolicy", "Pendulum-v1", **tiny())
+    demos = toy.fine_reach_demos(1)
+    with pytest.raises(ValueError, match="have shape"):
+        algo("MlpPolicy", "Pendulum-v1", demonstrations=demos, **tiny())
+    bad = [{**demos[0], "actions": demos[0]["actions"][:-1]}]
+    with pytest.raises(ValueError, match="observations"):
+        algo("MlpPolicy", "C2F/FineReach-v0", demonstrations=bad, **tiny())
+
+
+def test_infinite_action_bounds_error():
+    class Unbounded(TinyImageEnv):
+        def __init__(self):
+            super().__init__()
+            self.action_space = spaces.Box(-np.inf, np.inf, shape=(2,), dtype=np.float32)
+
+    with pytest.raises(ValueError, match="infinite bounds"):
+        CQN("CnnPolicy", DummyVecEnv([Unbounded]), **cnn_kwargs())
