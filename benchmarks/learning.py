@@ -1,6 +1,6 @@
 """Learning evidence for CQN.
 
-1. ``finereach``: sparse-reward precision reaching (``C2F/FineReach-v0``) from 20 scripted
+1. ``finereach``: sparse-reward precision reaching (``C2F/FineReach-v0``) from 50 scripted
    demos. CQN (3 levels x 5 bins) against the single-level variant with the same 5 bins per
    level (the paper's Table 1a claim: coarse-to-fine resolution matters).
 2. ``pendulum``: CQN without demos on dense-reward ``Pendulum-v1``.
@@ -69,7 +69,9 @@ def run_finereach(seed: int, levels: int, bins: int, args: argparse.Namespace) -
     chunk = args.timesteps // 4
     for _ in range(4):
         model.learn(chunk, reset_num_timesteps=False)
-        curve.append({"env_steps": model.num_timesteps, "success": success_rate(model, env_id, args.eval_episodes, seed)})
+        curve.append(
+            {"env_steps": model.num_timesteps, "success": success_rate(model, env_id, args.eval_episodes, seed)}
+        )
     return {
         "seed": seed,
         "levels": levels,
@@ -105,10 +107,16 @@ def run_pendulum(seed: int, args: argparse.Namespace) -> dict[str, Any]:
     chunk = args.timesteps // 5
     for _ in range(5):
         model.learn(chunk, reset_num_timesteps=False)
-        mean, std = evaluate_policy(model, gym.make("Pendulum-v1"), n_eval_episodes=args.eval_episodes, deterministic=True)
+        mean, std = evaluate_policy(
+            model, gym.make("Pendulum-v1"), n_eval_episodes=args.eval_episodes, deterministic=True
+        )
         curve.append({"env_steps": model.num_timesteps, "return_mean": float(mean), "return_std": float(std)})
-    return {"seed": seed, "curve": curve, "final_return": curve[-1]["return_mean"],
-            "wall_s": round(time.perf_counter() - start, 1)}
+    return {
+        "seed": seed,
+        "curve": curve,
+        "final_return": curve[-1]["return_mean"],
+        "wall_s": round(time.perf_counter() - start, 1),
+    }
 
 
 def main() -> None:
@@ -117,7 +125,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--timesteps", type=int, default=None)
     parser.add_argument("--pretrain-steps", type=int, default=3000)
-    parser.add_argument("--demos", type=int, default=20)
+    parser.add_argument("--demos", type=int, default=50)
     parser.add_argument("--eval-episodes", type=int, default=None)
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args()
@@ -144,10 +152,17 @@ def main() -> None:
         for seed in args.seeds:
             runs.append(run_pendulum(seed, args))
             print(json.dumps(runs[-1]), flush=True)
-        summary = {"final_return_per_seed": [r["final_return"] for r in runs],
-                   "final_return_mean": float(np.mean([r["final_return"] for r in runs]))}
-    out = {"task": args.task, "args": vars(args), "summary": summary, "runs": runs,
-           "torch_threads": th.get_num_threads()}
+        summary = {
+            "final_return_per_seed": [r["final_return"] for r in runs],
+            "final_return_mean": float(np.mean([r["final_return"] for r in runs])),
+        }
+    out = {
+        "task": args.task,
+        "args": vars(args),
+        "summary": summary,
+        "runs": runs,
+        "torch_threads": th.get_num_threads(),
+    }
     path = RESULTS / f"learning_{args.task}.json"
     path.write_text(json.dumps(out, indent=2))
     print(json.dumps(summary, indent=2))

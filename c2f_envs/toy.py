@@ -2,10 +2,11 @@
 
 ``C2F/FineReach-v0``: a point in ``[-1, 1]^D`` moves by ``step_size * action`` per step and must
 end within ``tolerance`` (per dimension) of a random target; reward 1 on success, which
-terminates the episode, 0 otherwise. With ``step_size=0.1`` and ``tolerance=0.005`` the last
-move must be accurate to 0.05 in action units: a single level of 5 bins (a 0.4 grid) rarely
-gets there, three levels of 5 bins (a 0.016 grid) always can. This is the kind of task where
-coarse-to-fine resolution matters (CQN paper, Table 1a).
+terminates the episode, 0 otherwise. With ``step_size=0.1`` and ``tolerance=0.01`` the last
+move must be accurate to 0.1 in action units. A single level of 5 bins moves the point on a
+fixed lattice of spacing 0.04 around its start, so at best 25% of 2-D targets are reachable
+(``(2 * 0.01 / 0.04) ** 2``); three levels of 5 bins (a 0.016 action grid) reach every target.
+This is the kind of task where coarse-to-fine resolution matters (CQN paper, Table 1a).
 """
 
 from __future__ import annotations
@@ -20,7 +21,8 @@ from gymnasium import spaces
 class FineReachEnv(gym.Env):
     """Sparse-reward precision reaching.
 
-    Observation: ``[position (D), target - position (D)]``.
+    Observation: ``[position (D), target - position (D), clip((target - position) / step_size, -1, 1) (D)]``;
+    the last part is the expert's action, so the task tests action resolution, not perception.
 
     :param dim: number of action dimensions ``D``
     :param step_size: displacement per unit action
@@ -34,20 +36,21 @@ class FineReachEnv(gym.Env):
         self,
         dim: int = 2,
         step_size: float = 0.1,
-        tolerance: float = 0.005,
+        tolerance: float = 0.01,
         max_episode_steps: int = 50,
         render_mode: str | None = None,
     ):
         self.render_mode = render_mode
         self.dim, self.step_size, self.tolerance = dim, step_size, tolerance
         self.max_episode_steps = max_episode_steps
-        self.observation_space = spaces.Box(-2.0, 2.0, shape=(2 * dim,), dtype=np.float32)
+        self.observation_space = spaces.Box(-2.0, 2.0, shape=(3 * dim,), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(dim,), dtype=np.float32)
         self._pos = np.zeros(dim)
         self._target = np.zeros(dim)
 
     def _obs(self) -> np.ndarray:
-        return np.concatenate([self._pos, self._target - self._pos]).astype(np.float32)
+        offset = self._target - self._pos
+        return np.concatenate([self._pos, offset, np.clip(offset / self.step_size, -1.0, 1.0)]).astype(np.float32)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)

@@ -3,6 +3,7 @@
 Importing this package does not import any simulator.
 """
 
+from sb3_c2f.arsq import ARSQ
 from sb3_c2f.common.buffers import DemoDictReplayBuffer, DemoReplayBuffer
 from sb3_c2f.common.demos import load_episodes, save_episodes
 from sb3_c2f.common.wrappers import DemoActionScaling
@@ -10,6 +11,7 @@ from sb3_c2f.cqn import CQN
 from sb3_c2f.version import __version__
 
 __all__ = [
+    "ARSQ",
     "CQN",
     "DemoActionScaling",
     "DemoDictReplayBuffer",

@@ -20,11 +20,13 @@ class TinyImageEnv(gym.Env):
     def __init__(self, dict_obs: bool = False, size: int = 36):
         image = spaces.Box(0, 255, shape=(size, size, 3), dtype=np.uint8)
         if dict_obs:
-            self.observation_space = spaces.Dict({
-                "front": image,
-                "wrist": spaces.Box(0, 255, shape=(size, size, 3), dtype=np.uint8),
-                "proprio": spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32),
-            })
+            self.observation_space = spaces.Dict(
+                {
+                    "front": image,
+                    "wrist": spaces.Box(0, 255, shape=(size, size, 3), dtype=np.uint8),
+                    "proprio": spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32),
+                }
+            )
         else:
             self.observation_space = image
         self.action_space = spaces.Box(-2.0, 2.0, shape=(2,), dtype=np.float32)
@@ -32,12 +34,15 @@ class TinyImageEnv(gym.Env):
         self._t = 0
 
     def _obs(self):
-        img = self.np_random.integers(0, 256, size=self.observation_space["front"].shape if self.dict_obs
-                                      else self.observation_space.shape, dtype=np.uint8)
+        img = self.np_random.integers(
+            0,
+            256,
+            size=self.observation_space["front"].shape if self.dict_obs else self.observation_space.shape,
+            dtype=np.uint8,
+        )
         if not self.dict_obs:
             return img
-        return {"front": img, "wrist": img[::-1].copy(),
-                "proprio": self.np_random.uniform(-1, 1, 4).astype(np.float32)}
+        return {"front": img, "wrist": img[::-1].copy(), "proprio": self.np_random.uniform(-1, 1, 4).astype(np.float32)}
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)

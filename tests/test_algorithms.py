@@ -12,9 +12,9 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import c2f_envs.toy as toy
-from sb3_c2f import CQN
+from sb3_c2f import ARSQ, CQN
 
-ALGOS = [CQN]
+ALGOS = [CQN, ARSQ]
 
 
 def tiny(**overrides):
@@ -148,13 +148,11 @@ def test_pretrain_on_fresh_model_and_logging(algo, tmp_path):
     assert model.replay_buffer.n_demo_rows == sum(len(ep["actions"]) for ep in demos)
     model.pretrain(5, progress_bar=True, log_interval=5)
     assert model._n_updates == 5
-    values = model.logger.name_to_value
     model.learn(40, progress_bar=True)
     assert any(tmp_path.rglob("events.out.tfevents*"))
     empty = algo("MlpPolicy", "C2F/FineReach-v0", **tiny())
     with pytest.raises(RuntimeError, match="needs data"):
         empty.pretrain(1)
-    del values
 
 
 @pytest.mark.parametrize("algo", ALGOS)
@@ -182,11 +180,12 @@ def test_bad_inputs_give_clear_errors(algo):
         algo("MlpPolicy", "C2F/FineReach-v0", demonstrations=bad, **tiny())
 
 
-def test_infinite_action_bounds_error():
+@pytest.mark.parametrize("algo", ALGOS)
+def test_infinite_action_bounds_error(algo):
     class Unbounded(TinyImageEnv):
         def __init__(self):
             super().__init__()
             self.action_space = spaces.Box(-np.inf, np.inf, shape=(2,), dtype=np.float32)
 
     with pytest.raises(ValueError, match="infinite bounds"):
-        CQN("CnnPolicy", DummyVecEnv([Unbounded]), **cnn_kwargs())
+        algo("CnnPolicy", DummyVecEnv([Unbounded]), **cnn_kwargs())

@@ -70,8 +70,14 @@ def test_sample_fields_and_discounts():
     # Rows from obs 0 and 1 span 2 steps (discount 0.25), the window from obs 1 ends in the termination;
     # the row from obs 2 spans 1 step and is terminal.
     expected = {0: (2, 1.5, 0.0, 0.25), 1: (3, 1.5, 1.0, 0.25), 2: (3, 1.0, 1.0, 0.5)}
-    for o, nxt, r, d, g in zip(obs, batch.next_observations.numpy().ravel(), batch.rewards.numpy().ravel(),
-                               batch.dones.numpy().ravel(), batch.discounts.numpy().ravel(), strict=True):
+    for o, nxt, r, d, g in zip(
+        obs,
+        batch.next_observations.numpy().ravel(),
+        batch.rewards.numpy().ravel(),
+        batch.dones.numpy().ravel(),
+        batch.discounts.numpy().ravel(),
+        strict=True,
+    ):
         assert (nxt, r, d, g) == expected[int(o)]
     assert set(obs.tolist()) == {0, 1, 2}
 
@@ -149,10 +155,12 @@ def test_add_episodes_as_offline_data():
 
 
 def test_dict_buffer():
-    space = spaces.Dict({
-        "image": spaces.Box(0, 255, shape=(3, 8, 8), dtype=np.uint8),
-        "state": spaces.Box(-1, 1, shape=(2,), dtype=np.float32),
-    })
+    space = spaces.Dict(
+        {
+            "image": spaces.Box(0, 255, shape=(3, 8, 8), dtype=np.uint8),
+            "state": spaces.Box(-1, 1, shape=(2,), dtype=np.float32),
+        }
+    )
     buf = DemoDictReplayBuffer(20, space, ACT, device="cpu", demo_batch_size=2)
     obs = {"image": np.full((1, 3, 8, 8), 7, dtype=np.uint8), "state": np.zeros((1, 2), dtype=np.float32)}
     buf.add(obs, obs, np.zeros((1, 1)), np.zeros(1), np.array([True]), [{"is_success": True}])

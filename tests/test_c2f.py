@@ -67,22 +67,26 @@ def test_position_inputs_levels_outer_and_dims_outer():
     lv, dm = c2f.position_order(dims_outer=False)
     assert lv.tolist() == [0, 0, 1, 1] and dm.tolist() == [0, 1, 0, 1]
     inputs = c2f.position_inputs(idx, c2f.refined_levels(False))[0]
-    expected = th.stack([
-        th.stack([cents[0, 0], cents[0, 1]]),  # (l0, d0): nothing chosen
-        th.stack([cents[1, 0], cents[0, 1]]),  # (l0, d1): dim 0 refined once
-        th.stack([cents[1, 0], cents[1, 1]]),  # (l1, d0)
-        th.stack([cents[2, 0], cents[1, 1]]),  # (l1, d1)
-    ])
+    expected = th.stack(
+        [
+            th.stack([cents[0, 0], cents[0, 1]]),  # (l0, d0): nothing chosen
+            th.stack([cents[1, 0], cents[0, 1]]),  # (l0, d1): dim 0 refined once
+            th.stack([cents[1, 0], cents[1, 1]]),  # (l1, d0)
+            th.stack([cents[2, 0], cents[1, 1]]),  # (l1, d1)
+        ]
+    )
     assert th.allclose(inputs, expected)
     lv, dm = c2f.position_order(dims_outer=True)
     assert lv.tolist() == [0, 1, 0, 1] and dm.tolist() == [0, 0, 1, 1]
     inputs = c2f.position_inputs(idx, c2f.refined_levels(True))[0]
-    expected = th.stack([
-        th.stack([cents[0, 0], cents[0, 1]]),
-        th.stack([cents[1, 0], cents[0, 1]]),
-        th.stack([cents[2, 0], cents[0, 1]]),
-        th.stack([cents[2, 0], cents[1, 1]]),
-    ])
+    expected = th.stack(
+        [
+            th.stack([cents[0, 0], cents[0, 1]]),
+            th.stack([cents[1, 0], cents[0, 1]]),
+            th.stack([cents[2, 0], cents[0, 1]]),
+            th.stack([cents[2, 0], cents[1, 1]]),
+        ]
+    )
     assert th.allclose(inputs, expected)
 
 

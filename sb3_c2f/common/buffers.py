@@ -389,7 +389,7 @@ class DemoReplayBuffer(ReplayBuffer):
         return self.to_torch(obs)
 
 
-class DemoDictReplayBuffer(DemoReplayBuffer, DictReplayBuffer):
+class DemoDictReplayBuffer(DemoReplayBuffer, DictReplayBuffer):  # type: ignore[misc]
     """:class:`DemoReplayBuffer` for Dict observation spaces (e.g. cameras plus proprioception)."""
 
     def __init__(self, buffer_size: int, observation_space: spaces.Space, *args: Any, **kwargs: Any) -> None:

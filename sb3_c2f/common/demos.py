@@ -18,13 +18,13 @@ import os
 import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Union
+from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 
 Episode = dict[str, Any]
-DemoSource = Union[str, os.PathLike, Sequence[Episode]]
+DemoSource = str | os.PathLike | Sequence[Episode]
 
 _REQUIRED = ("observations", "actions", "rewards", "terminations", "truncations")
 _FORMAT_VERSION = 1
@@ -72,7 +72,9 @@ def match_observations(obs: Any, space: spaces.Space, index: int = 0) -> Any:
     """
     if isinstance(space, spaces.Dict):
         if not isinstance(obs, Mapping):
-            raise ValueError(f"Episode {index}: the env has Dict observations {list(space.spaces)}, the demo has an array")
+            raise ValueError(
+                f"Episode {index}: the env has Dict observations {list(space.spaces)}, the demo has an array"
+            )
         missing = sorted(set(space.spaces) - set(obs))
         if missing:
             raise ValueError(f"Episode {index}: demo observations lack keys {missing} of the env's Dict space")
@@ -109,7 +111,8 @@ def check_actions(actions: np.ndarray, space: spaces.Box, index: int = 0) -> np.
     if outside.any():
         raise ValueError(
             f"Episode {index}: {int(outside.any(axis=1).sum())} demo actions lie outside the env's action bounds "
-            f"[{space.low}, {space.high}]. Wrap the env with DemoActionScaling or record demos in the same control mode."
+            f"[{space.low}, {space.high}]. Wrap the env with DemoActionScaling "
+            "or record the demos in the same control mode."
         )
     return np.clip(actions, space.low, space.high)
 

@@ -87,7 +87,9 @@ class C2FFeaturesExtractor(BaseFeaturesExtractor):
         trunk_dim: int = 64,
         cnn_channels: Sequence[int] = (32, 64, 128, 256),
     ) -> None:
-        subspaces = dict(observation_space.spaces) if isinstance(observation_space, spaces.Dict) else {"": observation_space}
+        subspaces = (
+            dict(observation_space.spaces) if isinstance(observation_space, spaces.Dict) else {"": observation_space}
+        )
         image_keys = [k for k, s in subspaces.items() if is_image_space(s, check_channels=False)]
         state_keys = [k for k in subspaces if k not in image_keys]
         n_parts = len(image_keys) + (1 if state_keys else 0)
@@ -110,9 +112,7 @@ class C2FFeaturesExtractor(BaseFeaturesExtractor):
 
     def forward(self, observations: th.Tensor | dict[str, th.Tensor]) -> th.Tensor:
         obs = observations if isinstance(observations, dict) else {"": observations}
-        parts = [
-            self.image_trunks[_module_key(k)](self.encoders[_module_key(k)](obs[k])) for k in self.image_keys
-        ]
+        parts = [self.image_trunks[_module_key(k)](self.encoders[_module_key(k)](obs[k])) for k in self.image_keys]
         if self.state_trunk is not None:
             state = th.cat([obs[k].flatten(1).float() for k in self.state_keys], dim=1)
             parts.append(self.state_trunk(state))

@@ -76,6 +76,11 @@ class C2FPolicy(BasePolicy):
             return [k for k, s in space.spaces.items() if is_image_space(s, check_channels=False)]
         return [""] if is_image_space(space, check_channels=False) else []
 
+    def set_training_mode(self, mode: bool) -> None:
+        # predict() calls this on every step; walking all modules when nothing changes costs ~0.3 ms.
+        if self.training != mode:
+            super().set_training_mode(mode)
+
     def extract(self, obs: PyTorchObs) -> th.Tensor:
         """Features of a preprocessed batch of observations."""
         return self.extract_features(obs, self.features_extractor)

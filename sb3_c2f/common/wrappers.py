@@ -33,8 +33,9 @@ def demo_action_bounds(
         raise ValueError("Data-driven action scaling needs at least one demonstration episode")
     for i, ep in enumerate(episodes):
         validate_episode(ep, i)
-    actions = np.concatenate([np.asarray(ep["actions"], dtype=np.float64).reshape(len(ep["actions"]), -1)
-                              for ep in episodes])
+    actions = np.concatenate(
+        [np.asarray(ep["actions"], dtype=np.float64).reshape(len(ep["actions"]), -1) for ep in episodes]
+    )
     if actions.shape[1:] != action_space.shape:
         raise ValueError(f"Demo actions have shape {actions.shape[1:]}, the env's action space is {action_space}")
     lo, hi = actions.min(axis=0), actions.max(axis=0)
@@ -62,7 +63,9 @@ class DemoActionScaling(gym.ActionWrapper):
     def __init__(self, env: gym.Env, low: np.ndarray, high: np.ndarray) -> None:
         super().__init__(env)
         space = env.action_space
-        if not isinstance(space, spaces.Box) or not (np.all(np.isfinite(space.low)) and np.all(np.isfinite(space.high))):
+        if not isinstance(space, spaces.Box) or not (
+            np.all(np.isfinite(space.low)) and np.all(np.isfinite(space.high))
+        ):
             raise ValueError(f"DemoActionScaling needs a bounded Box action space, got {space}")
         self.low = np.asarray(low, dtype=np.float32).reshape(space.shape)
         self.high = np.asarray(high, dtype=np.float32).reshape(space.shape)

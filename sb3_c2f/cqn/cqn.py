@@ -67,6 +67,8 @@ class CQN(C2FOffPolicyAlgorithm):
     :param demo_buffer_size: demo store rows (default: ``buffer_size``)
     :param relabel_successes: copy successful online episodes into the demo store
     :param max_grad_norm: gradient clipping (None: off, as in the paper)
+    :param mixed_precision: run the update's matrix products under bf16 autocast (losses stay fp32);
+        several times faster on GPUs and on CPUs with AVX512-BF16/AMX, slow on CPUs without them
     :param replay_buffer_class: replay buffer class (default: the demo-augmented buffer)
     :param replay_buffer_kwargs: its keyword arguments
     :param policy_kwargs: policy keyword arguments (``net_arch``, features extractor, ...)
@@ -120,6 +122,7 @@ class CQN(C2FOffPolicyAlgorithm):
         demo_buffer_size: int | None = None,
         relabel_successes: bool = True,
         max_grad_norm: float | None = None,
+        mixed_precision: bool = False,
         replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -180,6 +183,7 @@ class CQN(C2FOffPolicyAlgorithm):
         self.bc_loss = bc_loss
         self.augment_images = augment_images
         self.max_grad_norm = max_grad_norm
+        self.mixed_precision = mixed_precision
         if _init_setup_model:
             self._setup_model()
 
@@ -208,12 +212,16 @@ class CQN(C2FOffPolicyAlgorithm):
         if self.augment_images and policy.image_keys:
             obs = augment_observations(obs, policy.image_keys)
             next_obs = augment_observations(next_obs, policy.image_keys)
-        features = policy.extract(obs)
+        act_idx = policy.c2f.encode(data.actions)
+        with th.autocast(device_type=self.device.type, dtype=th.bfloat16, enabled=self.mixed_precision):
+            features = policy.extract(obs)
+            logits = policy.logits(features, act_idx)  # [N, L, D, B, atoms]
+            with th.no_grad():
+                next_features = policy.extract(next_obs)
+                # Double Q: the online critic picks the next action, the target critic scores it.
+                next_idx = policy.zoom_in(next_features, target=False)
+                next_logits = gather_bins(policy.logits(next_features, next_idx, target=True), next_idx)
         with th.no_grad():
-            next_features = policy.extract(next_obs)
-            # Double Q: the online critic picks the next action, the target critic scores it.
-            next_idx = policy.zoom_in(next_features, target=False)
-            next_logits = gather_bins(policy.logits(next_features, next_idx, target=True), next_idx)
             discounts = (data.discounts * (1.0 - data.dones)).view(-1, 1, 1)
             rewards = data.rewards.view(-1, 1, 1)
             if policy.distributional:
@@ -227,18 +235,15 @@ class CQN(C2FOffPolicyAlgorithm):
             else:
                 target = rewards + discounts * next_logits.squeeze(-1)
 
-        act_idx = policy.c2f.encode(data.actions)
-        logits = policy.logits(features, act_idx)  # [N, L, D, B, atoms]
         taken = gather_bins(logits, act_idx)  # [N, L, D, atoms]
         if policy.distributional:
-            rl_loss = -(target * F.log_softmax(taken, dim=-1)).sum(-1).mean()
-            probs = F.softmax(logits, dim=-1)
-            q_bins = (probs * policy.support).sum(-1)
+            log_probs = F.log_softmax(taken, dim=-1)
+            rl_loss = -(target * log_probs).sum(-1).mean()
+            q_taken = (log_probs.exp() * policy.support).sum(-1)
         else:
             rl_loss = F.mse_loss(taken.squeeze(-1), target)
-            probs = None
-            q_bins = logits.squeeze(-1)
-        bc_loss = self._bc_loss(q_bins, probs, act_idx, data.is_demo)
+            q_taken = taken.squeeze(-1)
+        bc_loss = self._bc_loss(logits, act_idx, data.is_demo)
         loss = self.rl_coef * rl_loss + self.bc_coef * bc_loss
 
         policy.optimizer.zero_grad(set_to_none=True)
@@ -251,25 +256,26 @@ class CQN(C2FOffPolicyAlgorithm):
             "loss": loss.detach(),
             "critic_loss": rl_loss.detach(),
             "bc_loss": bc_loss.detach(),
-            "q_mean": gather_bins(q_bins.detach(), act_idx)[:, -1].mean(),
+            "q_mean": q_taken.detach()[:, -1].mean(),
             "demo_fraction": data.is_demo.float().mean(),
         }
 
-    def _bc_loss(
-        self, q_bins: th.Tensor, probs: th.Tensor | None, act_idx: th.Tensor, is_demo: th.Tensor
-    ) -> th.Tensor:
+    def _bc_loss(self, logits: th.Tensor, act_idx: th.Tensor, is_demo: th.Tensor) -> th.Tensor:
         """BC on demo rows: mean over demo rows, levels, dimensions and non-demo bins."""
         n_demo = int(is_demo.sum())
         if self.bc_loss == "none" or n_demo == 0:
-            return q_bins.new_zeros(())
-        demo_idx = act_idx[is_demo]
+            return logits.new_zeros(())
+        # Only the demo rows need the distributions of every bin.
+        demo_logits, demo_idx = logits[is_demo], act_idx[is_demo]
         n_terms = n_demo * demo_idx.shape[1] * demo_idx.shape[2] * (self.policy.bins - 1)
-        total = q_bins.new_zeros(())
+        probs = F.softmax(demo_logits, dim=-1) if self.policy.distributional else None
+        total = logits.new_zeros(())
         if "margin" in self.bc_loss:
-            total = total + margin_loss(q_bins[is_demo], demo_idx, self.bc_margin).sum() / n_terms
+            q_bins = self.policy.q_from_logits(demo_logits) if probs is None else (probs * self.policy.support).sum(-1)
+            total = total + margin_loss(q_bins, demo_idx, self.bc_margin).sum() / n_terms
         if "fosd" in self.bc_loss:
             assert probs is not None
-            total = total + fosd_loss(probs[is_demo], demo_idx).sum() / n_terms
+            total = total + fosd_loss(probs, demo_idx).sum() / n_terms
         return total
 
     def _excluded_save_params(self) -> list[str]:

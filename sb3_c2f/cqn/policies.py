@@ -39,6 +39,8 @@ class CQNCritic(nn.Module):
     :param dueling: ``q = V + A - mean_bins(A)`` on logits
     """
 
+    level_one_hot: th.Tensor
+
     def __init__(
         self,
         features_dim: int,
@@ -74,11 +76,26 @@ class CQNCritic(nn.Module):
         one_hot = self.level_one_hot[levels].expand(n, k, self.levels)
         x = th.cat([features.unsqueeze(1).expand(n, k, features.shape[1]), prev_centroids, one_hot], dim=-1)
         h = self.body(x)
-        adv = self.advantage(h).view(n, k, self.action_dim, self.bins, self.num_atoms)
+        # .float(): under bf16 autocast the matmuls run in bf16, the distributions stay fp32.
+        return F.linear(h, *self.head_parameters()).float().view(n, k, self.action_dim, self.bins, self.num_atoms)
+
+    def head_parameters(self) -> tuple[th.Tensor, th.Tensor]:
+        """Weight and bias of the dueling head folded into one linear map.
+
+        ``V + A - mean_bins(A)`` is linear in the hidden features, so the value head and the
+        centred advantage head combine into one matrix: one matmul and no elementwise passes
+        over the ``[N, K, D, B, atoms]`` output (same result, up to float rounding).
+        """
         if self.value is None:
-            return adv
-        value = self.value(h).view(n, k, self.action_dim, 1, self.num_atoms)
-        return value + adv - adv.mean(dim=3, keepdim=True)
+            return self.advantage.weight, self.advantage.bias
+        hidden = self.advantage.weight.shape[1]
+        w_a = self.advantage.weight.view(self.action_dim, self.bins, self.num_atoms, hidden)
+        b_a = self.advantage.bias.view(self.action_dim, self.bins, self.num_atoms)
+        w_v = self.value.weight.view(self.action_dim, 1, self.num_atoms, hidden)
+        b_v = self.value.bias.view(self.action_dim, 1, self.num_atoms)
+        w = w_v + w_a - w_a.mean(dim=1, keepdim=True)
+        b = b_v + b_a - b_a.mean(dim=1, keepdim=True)
+        return w.reshape(-1, hidden), b.reshape(-1)
 
 
 class CQNPolicy(C2FPolicy):
@@ -98,6 +115,8 @@ class CQNPolicy(C2FPolicy):
     :param act_with: ``"target"`` (paper, RLBench) or ``"online"`` (DMC configs) critic for acting
     :param exploration_std: Gaussian noise std in ``[-1, 1]`` units when acting stochastically
     """
+
+    support: th.Tensor
 
     def __init__(
         self,

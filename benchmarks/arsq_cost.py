@@ -1,0 +1,221 @@
+"""Computational cost of ARSQ versus CQN (ARSQ paper, appendix E, Table 3), measured in one run.
+
+Both algorithms get the same task, features extractor, hidden widths (LayerNorm + SiLU MLP),
+levels, bins and batch; the timings are interleaved round by round so that other load on
+the machine affects both alike, and the load average is recorded.
+
+- inference: ms per ``model.predict(obs)`` of one observation (acting while training,
+  ``deterministic=False``; ``deterministic=True`` too), as one env step would call it;
+- training: ms per gradient update (``model.train(1, batch_size)``: sampling the batch, the
+  loss, the backward pass, the optimizer step and the target update).
+
+Configurations (``--configs``):
+
+- ``d4rl_like``: state observations (``C2F/FineReach-v0`` with 3 action dims, like hopper),
+  2 levels x 7 bins, MLP 3 x 512, batch 256 online + 256 demo;
+- ``rlbench_like_state``: 8 action dims (7 joints + gripper), 3 levels x 5 bins, MLP 3 x 512,
+  batch 256 + 256;
+- ``rlbench_like_pixels``: one 84 x 84 RGB camera plus the same 8-dim actions; the CNN
+  encoder makes this slow on a CPU, so the batch is ``--pixel-batch`` + ``--pixel-batch``.
+
+Usage::
+
+    python benchmarks/arsq_cost.py
+
+Results: ``benchmarks/results/arsq_cost.json`` and ``.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.logger import configure
+
+import c2f_envs.toy as toy
+from sb3_c2f import ARSQ, CQN
+
+RESULTS = Path(__file__).parent / "results"
+
+
+class PixelEnv(gym.Env):
+    """84 x 84 RGB observations (channel last), 8-dim actions; for timing only."""
+
+    def __init__(self, dim: int = 8, size: int = 84) -> None:
+        self.observation_space = spaces.Box(0, 255, shape=(size, size, 3), dtype=np.uint8)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(dim,), dtype=np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        return self.observation_space.sample(), {}
+
+    def step(self, action: np.ndarray):
+        return self.observation_space.sample(), 0.0, False, False, {}
+
+
+def random_episodes(env: gym.Env, n_episodes: int, length: int, seed: int) -> list[dict[str, Any]]:
+    """Successful random episodes (so that they enter the demo store too)."""
+    rng = np.random.default_rng(seed)
+    env.observation_space.seed(seed)
+    assert env.action_space.shape is not None
+    episodes = []
+    for _ in range(n_episodes):
+        obs = np.stack([env.observation_space.sample() for _ in range(length + 1)])
+        rewards = np.zeros(length, dtype=np.float32)
+        rewards[-1] = 1.0
+        terms = np.zeros(length, dtype=bool)
+        terms[-1] = True
+        episodes.append(
+            {
+                "observations": obs,
+                "actions": rng.uniform(-1, 1, size=(length, *env.action_space.shape)).astype(np.float32),
+                "rewards": rewards,
+                "terminations": terms,
+                "truncations": np.zeros(length, dtype=bool),
+            }
+        )
+    return episodes
+
+
+CONFIGS: dict[str, dict[str, Any]] = {
+    "d4rl_like": {"pixels": False, "dim": 3, "levels": 2, "bins": 7},
+    "rlbench_like_state": {"pixels": False, "dim": 8, "levels": 3, "bins": 5},
+    "rlbench_like_pixels": {"pixels": True, "dim": 8, "levels": 3, "bins": 5},
+}
+
+
+def build(algo: type[ARSQ] | type[CQN], cfg: dict[str, Any], batch: int, args: argparse.Namespace) -> Any:
+    env = PixelEnv(cfg["dim"]) if cfg["pixels"] else toy.FineReachEnv(dim=cfg["dim"])
+    policy = "CnnPolicy" if cfg["pixels"] else "MlpPolicy"
+    model = algo(
+        policy,
+        env,
+        levels=cfg["levels"],
+        bins=cfg["bins"],
+        batch_size=batch,
+        demo_batch_size=batch,
+        buffer_size=10_000,
+        policy_kwargs={"net_arch": list(args.net_arch)},
+        seed=0,
+    )
+    episodes = random_episodes(env, 4 if cfg["pixels"] else 20, 25, seed=0)
+    model.add_demonstrations(episodes, as_demos=True)
+    model.set_logger(configure(None, []))
+    return model, env
+
+
+def per_call_ms(fn: Callable[[], Any], n: int) -> float:
+    start = time.perf_counter()
+    for _ in range(n):
+        fn()
+    return (time.perf_counter() - start) / n * 1000.0
+
+
+def bench_config(name: str, args: argparse.Namespace) -> dict[str, Any]:
+    cfg = CONFIGS[name]
+    batch = args.pixel_batch if cfg["pixels"] else args.batch
+    models = {algo.__name__: build(algo, cfg, batch, args) for algo in (ARSQ, CQN)}
+    n_infer = args.infer_calls // (4 if cfg["pixels"] else 1)
+    n_train = args.train_calls // (4 if cfg["pixels"] else 1)
+    obs = {k: env.observation_space.sample() for k, (_, env) in models.items()}
+    for key, (model, _) in models.items():  # warm-up
+        model.predict(obs[key])
+        model.train(1, batch)
+    samples: dict[str, dict[str, list[float]]] = {k: {"infer": [], "infer_det": [], "train": []} for k in models}
+    load = [os.getloadavg()]
+    for _ in range(args.rounds):
+        for key, (model, _) in models.items():
+            o = obs[key]
+            samples[key]["infer"].append(per_call_ms(lambda m=model, o=o: m.predict(o), n_infer))
+            det = per_call_ms(lambda m=model, o=o: m.predict(o, deterministic=True), n_infer)
+            samples[key]["infer_det"].append(det)
+        for key, (model, _) in models.items():
+            samples[key]["train"].append(per_call_ms(lambda m=model: m.train(1, batch), n_train))
+    load.append(os.getloadavg())
+    med = {k: {m: statistics.median(v) for m, v in d.items()} for k, d in samples.items()}
+    params = {k: sum(p.numel() for p in m.policy.parameters() if p.requires_grad) for k, (m, _) in models.items()}
+    return {
+        "config": name,
+        **cfg,
+        "batch_online_plus_demo": [batch, batch],
+        "median_ms": med,
+        "ratio_arsq_over_cqn": {m: med["ARSQ"][m] / med["CQN"][m] for m in ("infer", "infer_det", "train")},
+        "rounds_ms": samples,
+        "trainable_params": params,
+        "loadavg_start_end": load,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=list(CONFIGS))
+    parser.add_argument("--net-arch", type=int, nargs="+", default=[512, 512, 512])
+    parser.add_argument("--batch", type=int, default=256)
+    parser.add_argument("--pixel-batch", type=int, default=32)
+    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--infer-calls", type=int, default=200)
+    parser.add_argument("--train-calls", type=int, default=8)
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--out", default="arsq_cost")
+    args = parser.parse_args()
+    th.set_num_threads(args.threads)
+    results = []
+    for name in args.configs:
+        res = bench_config(name, args)
+        results.append(res)
+        print(json.dumps({k: v for k, v in res.items() if k != "rounds_ms"}), flush=True)
+    meta = {
+        "command": "python " + " ".join(sys.argv),
+        "args": vars(args),
+        "torch": th.__version__,
+        "threads": th.get_num_threads(),
+        "platform": platform.platform(),
+        "processor": platform.processor(),
+        "cpu_count": os.cpu_count(),
+    }
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / f"{args.out}.json").write_text(json.dumps({"meta": meta, "results": results}, indent=2))
+    lines = [
+        "# ARSQ versus CQN: ms per inference and per gradient update (ARSQ paper Table 3)",
+        "",
+        f"Command: `{meta['command']}` (CPU, {meta['threads']} thread(s), torch {meta['torch']}, "
+        f"{meta['cpu_count']} cores shared with other jobs; medians of {args.rounds} interleaved rounds)",
+        "",
+        "| Config | action dims | L x B | batch | ARSQ infer | CQN infer | ratio | ARSQ infer (det.) "
+        "| CQN infer (det.) | ratio | ARSQ train | CQN train | ratio | load avg (start -> end) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for r in results:
+        a, c, q = r["median_ms"]["ARSQ"], r["median_ms"]["CQN"], r["ratio_arsq_over_cqn"]
+        la = r["loadavg_start_end"]
+        lines.append(
+            f"| {r['config']} | {r['dim']} | {r['levels']} x {r['bins']} | {r['batch_online_plus_demo'][0]} + "
+            f"{r['batch_online_plus_demo'][1]} | {a['infer']:.2f} | {c['infer']:.2f} | {q['infer']:.2f}x | "
+            f"{a['infer_det']:.2f} | {c['infer_det']:.2f} | {q['infer_det']:.2f}x | {a['train']:.1f} | "
+            f"{c['train']:.1f} | {q['train']:.2f}x | {la[0][0]:.2f} -> {la[1][0]:.2f} |"
+        )
+    lines += [
+        "",
+        f"Same MLP widths {args.net_arch} (LayerNorm + SiLU) and features extractor for both. Paper (RTX 3090): "
+        "inference ARSQ 4.1 vs CQN 2.6 ms (D4RL), 32.1 vs 6.9 ms (RLBench); training 12.2 vs 11.6 ms (D4RL), "
+        "290.5 vs 260.5 ms (RLBench).",
+        "",
+    ]
+    (RESULTS / f"{args.out}.md").write_text("\n".join(lines))
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()

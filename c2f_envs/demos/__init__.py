@@ -1,0 +1,243 @@
+"""Scripted demonstrations for every task of the suite, in both control modes.
+
+Episodes use the Minari layout: a dict with ``observations`` (``T + 1`` rows; for Dict observation
+spaces a dict of arrays), ``actions`` ``[T, act_dim]`` float32, ``rewards`` ``[T]`` float32,
+``terminations`` / ``truncations`` ``[T]`` bool, ``infos`` (``{"is_success": [T] bool}``) and ``seed``,
+the reset seed that replays the episode: ``env.reset(seed=ep["seed"])`` then ``ep["actions"]`` in order.
+
+Hand-space (``ee_delta``) demos come from Meta-World's scripted policies run in the env itself.
+Joint-space (``joint_delta``) demos replay the joint trajectory of that expert, run on a hand-space copy
+of the task from the same reset seed, as joint targets of the joint-delta env; only replays that succeed
+in the joint-delta env are kept.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+Episode = dict[str, Any]
+
+
+class DemoGenerationError(RuntimeError):
+    """The scripted expert could not produce the requested number of successful episodes."""
+
+
+def _expert(mw_name: str) -> Callable[[np.ndarray], np.ndarray]:
+    from metaworld.policies import ENV_POLICY_MAP
+
+    policy_cls: Any = ENV_POLICY_MAP[mw_name]
+    return policy_cls().get_action
+
+
+def _stack_observations(observations: list[Any]) -> np.ndarray | dict[str, np.ndarray]:
+    if isinstance(observations[0], dict):
+        return {key: np.stack([o[key] for o in observations]) for key in observations[0]}
+    return np.stack(observations)
+
+
+class _Recorder:
+    """Collects one episode's transitions in the Minari layout."""
+
+    def __init__(self, first_obs: Any, seed: int) -> None:
+        self.seed = seed
+        self.observations = [first_obs]
+        self.actions: list[np.ndarray] = []
+        self.rewards: list[float] = []
+        self.terminations: list[bool] = []
+        self.truncations: list[bool] = []
+        self.successes: list[bool] = []
+
+    def add(self, obs: Any, action: np.ndarray, reward: float, terminated: bool, truncated: bool, info: dict) -> None:
+        self.observations.append(obs)
+        self.actions.append(np.asarray(action, dtype=np.float32))
+        self.rewards.append(float(reward))
+        self.terminations.append(bool(terminated))
+        self.truncations.append(bool(truncated))
+        self.successes.append(bool(info.get("is_success", False)))
+
+    def episode(self) -> Episode:
+        return {
+            "observations": _stack_observations(self.observations),
+            "actions": np.stack(self.actions).astype(np.float32),
+            "rewards": np.asarray(self.rewards, dtype=np.float32),
+            "terminations": np.asarray(self.terminations, dtype=bool),
+            "truncations": np.asarray(self.truncations, dtype=bool),
+            "infos": {"is_success": np.asarray(self.successes, dtype=bool)},
+            "seed": int(self.seed),
+        }
+
+
+#: Replay settings tried in turn for a joint-delta demo: (lookahead steps, integral gain). The lookahead
+#: makes up for the PD controller's lag; the integral term pushes the target past the reference where
+#: contact forces hold the arm back (the mocap weld of the hand-space expert pushes much harder).
+REPLAY_VARIANTS: tuple[tuple[int, float], ...] = ((2, 0.0), (2, 0.2), (2, 0.5), (2, 1.0))
+#: A replay may run this much longer than its reference (fraction of the reference length, at least
+#: REPLAY_MIN_EXTRA steps): a replay that needs far longer than the expert is a poor demonstration.
+REPLAY_EXTRA = 0.5
+REPLAY_MIN_EXTRA = 30
+
+
+def _planning_env(base: Any, control: str) -> Any:
+    """A state-only, unwrapped copy of ``base`` (same task and controller settings) for cheap trial runs."""
+    from c2f_envs.metaworld_env import MetaWorldC2FEnv
+
+    kwargs = {**base.init_kwargs, "control": control, "obs": "state", "render_mode": None}
+    return MetaWorldC2FEnv(**kwargs)
+
+
+def _expert_run(env: Any, seed: int, limit: int, expert: Callable[[np.ndarray], np.ndarray]) -> dict | None:
+    """Run the hand-space expert in an unwrapped ``ee_delta`` env; ``None`` unless it succeeds in ``limit`` steps.
+
+    :return: the ``actions`` ``[T, 4]`` and the arm's ``joints`` ``[T + 1, 7]`` along the way.
+    """
+    env.reset(seed=seed)
+    joints = [env.joint_positions]
+    actions = []
+    for _ in range(limit):
+        action = np.clip(expert(env.expert_observation()), -1.0, 1.0).astype(np.float32)
+        _, _, terminated, _, _ = env.step(action)
+        actions.append(action)
+        joints.append(env.joint_positions)
+        if terminated:
+            return {"actions": np.stack(actions), "joints": np.stack(joints)}
+    return None
+
+
+def _joint_replay(env: Any, seed: int, limit: int, reference: dict, lookahead: int, gain: float) -> np.ndarray | None:
+    """Track the reference joint trajectory with joint-target deltas in an unwrapped ``joint_delta`` env.
+
+    The target of step ``t`` is the reference ``lookahead`` steps past ``t + 1`` plus an integral of the
+    tracking error; past the end of the reference it holds the last pose and gripper command.
+
+    :return: the actions ``[T, 8]`` if the replay succeeds within ``limit`` steps, else ``None``.
+    """
+    joints, grips = reference["joints"], reference["actions"][:, -1]
+    env.reset(seed=seed)
+    correction = np.zeros(joints.shape[1])
+    actions = []
+    for t in range(limit):
+        goal = joints[min(t + 1 + lookahead, len(joints) - 1)] + correction
+        delta = np.clip((goal - env.joint_targets) / env.max_joint_delta, -1.0, 1.0)
+        action = np.append(delta, grips[min(t, len(grips) - 1)]).astype(np.float32)
+        _, _, terminated, _, _ = env.step(action)
+        actions.append(action)
+        if terminated:
+            return np.stack(actions)
+        correction += gain * (joints[min(t + 1, len(joints) - 1)] - env.joint_positions)
+    return None
+
+
+class ScriptedPlanner:
+    """Finds scripted action sequences that succeed, on state-only copies of an env (no rendering)."""
+
+    def __init__(self, base: Any, limit: int) -> None:
+        self.control = base.control
+        self.limit = limit
+        self.expert = _expert(base.task)
+        self._ee = _planning_env(base, "ee_delta")
+        self._joint = _planning_env(base, "joint_delta") if base.control == "joint_delta" else None
+
+    def plan(self, seed: int) -> np.ndarray | None:
+        """Actions that solve the task from ``reset(seed=seed)`` in the env's control mode, or ``None``."""
+        with warnings.catch_warnings():
+            # Meta-World's policies warn whenever their P-controller output exceeds the [-1, 1] box.
+            warnings.filterwarnings("ignore", message="Constant\\(s\\) may be too high")
+            reference = _expert_run(self._ee, seed, self.limit, self.expert)
+        if reference is None or self._joint is None:
+            return None if reference is None else reference["actions"]
+        n_ref = len(reference["actions"])
+        limit = min(self.limit, n_ref + max(REPLAY_MIN_EXTRA, int(REPLAY_EXTRA * n_ref)))
+        for lookahead, gain in REPLAY_VARIANTS:
+            actions = _joint_replay(self._joint, seed, limit, reference, lookahead, gain)
+            if actions is not None:
+                return actions
+        return None
+
+    def close(self) -> None:
+        self._ee.close()
+        if self._joint is not None:
+            self._joint.close()
+
+
+def record_episode(env: gym.Env, seed: int, actions: np.ndarray) -> Episode:
+    """Play ``actions`` in ``env`` from ``reset(seed=seed)`` and record the episode in the Minari layout.
+
+    Playback stops early if the episode terminates or is truncated.
+    """
+    obs, _ = env.reset(seed=seed)
+    rec = _Recorder(obs, seed)
+    for action in actions:
+        obs, reward, terminated, truncated, info = env.step(action)
+        rec.add(obs, action, float(reward), terminated, truncated, info)
+        if terminated or truncated:
+            break
+    return rec.episode()
+
+
+def _time_limit(env: gym.Env) -> int:
+    spec = env.spec
+    if spec is None or spec.max_episode_steps is None:
+        raise ValueError("generate_demos needs an env registered with max_episode_steps")
+    return int(spec.max_episode_steps)
+
+
+def generate_demos(
+    env_id: str,
+    n_episodes: int,
+    seed: int = 0,
+    max_attempts: int | None = None,
+    **make_kwargs: Any,
+) -> list[Episode]:
+    """Generate ``n_episodes`` successful scripted episodes of a registered task.
+
+    The env is made with ``gym.make(env_id, **make_kwargs)`` (so ``control``, ``obs``, ``cameras`` and
+    ``image_size`` apply, and images are recorded for pixel envs). Reset seeds ``seed``, ``seed + 1``, ...
+    are tried in turn and failed episodes are skipped, up to ``max_attempts`` (default
+    ``2 * n_episodes + 10``) tries.
+
+    :param env_id: a registered id, see :func:`c2f_envs.list_tasks`.
+    :param n_episodes: number of successful episodes to return.
+    :param seed: first reset seed.
+    :param max_attempts: bound on the number of episodes tried.
+    :param make_kwargs: options of the env (see :class:`c2f_envs.metaworld_env.MetaWorldC2FEnv`).
+    :return: the episodes, each a dict in the Minari layout with its reset ``seed``.
+    :raises DemoGenerationError: when fewer than ``n_episodes`` succeed within ``max_attempts``.
+    """
+    from c2f_envs.registration import list_tasks
+
+    if env_id not in list_tasks():
+        raise ValueError(f"Unknown env id {env_id!r}; registered ids: {', '.join(list_tasks())}")
+    if n_episodes < 0:
+        raise ValueError(f"n_episodes must be >= 0, got {n_episodes}")
+    attempts = 2 * n_episodes + 10 if max_attempts is None else int(max_attempts)
+    env = gym.make(env_id, **make_kwargs)
+    base: Any = env.unwrapped
+    planner = ScriptedPlanner(base, _time_limit(env))
+    episodes: list[Episode] = []
+    tried = 0
+    try:
+        while len(episodes) < n_episodes and tried < attempts:
+            episode_seed = seed + tried
+            tried += 1
+            actions = planner.plan(episode_seed)
+            if actions is None:
+                continue
+            # The plan comes from a state-only copy; MuJoCo is deterministic, but the recorded playback in
+            # the requested env is what counts.
+            episode = record_episode(env, episode_seed, actions)
+            if episode["infos"]["is_success"][-1]:
+                episodes.append(episode)
+    finally:
+        planner.close()
+        env.close()
+    if len(episodes) < n_episodes:
+        raise DemoGenerationError(
+            f"{env_id} ({base.control}): only {len(episodes)} of {tried} scripted episodes succeeded "
+            f"(seeds {seed}..{seed + tried - 1}), {n_episodes} requested; raise max_attempts or try another seed"
+        )
+    return episodes

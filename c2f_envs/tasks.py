@@ -1,0 +1,69 @@
+"""The Meta-World v3 tasks of the suite, their ids and episode limits.
+
+This module is import-light: it only holds data (no MuJoCo, no Meta-World).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+#: Namespace of every registered id: ``C2F/MW-<meta-world task without -v3>-v3``.
+ID_PREFIX = "C2F/MW-"
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """One task of the suite.
+
+    :param mw_name: the Meta-World v3 environment name (e.g. ``"drawer-open-v3"``).
+    :param max_episode_steps: time limit of the registered env, derived from the scripted expert's
+        episode lengths (see ``benchmarks/envs_demo_success.py --unlimited``).
+    :param category: a short label grouping the task with similar RLBench tasks.
+    """
+
+    mw_name: str
+    max_episode_steps: int
+    category: str
+
+    @property
+    def env_id(self) -> str:
+        """The Gymnasium id under which the task is registered."""
+        return ID_PREFIX + self.mw_name
+
+
+# Episode limits: 1.5 x the longest successful scripted demo over seeds 0-49 in either control mode, rounded up
+# to a multiple of 10, at most 500 (measured by `benchmarks/envs_demo_success.py --unlimited`; see docs/envs.md).
+_TASKS: tuple[TaskSpec, ...] = (
+    TaskSpec("drawer-open-v3", 140, "drawer"),
+    TaskSpec("drawer-close-v3", 120, "drawer"),
+    TaskSpec("door-open-v3", 180, "door"),
+    TaskSpec("door-close-v3", 120, "door"),
+    TaskSpec("door-unlock-v3", 150, "door"),
+    TaskSpec("window-open-v3", 150, "window"),
+    TaskSpec("window-close-v3", 140, "window"),
+    TaskSpec("button-press-v3", 130, "button"),
+    TaskSpec("coffee-button-v3", 70, "button"),
+    TaskSpec("handle-press-v3", 80, "button"),
+    TaskSpec("lever-pull-v3", 170, "lever"),
+    TaskSpec("faucet-open-v3", 120, "faucet"),
+    TaskSpec("faucet-close-v3", 130, "faucet"),
+    TaskSpec("dial-turn-v3", 180, "faucet"),
+    TaskSpec("pick-place-v3", 100, "pick-and-place"),
+    TaskSpec("pick-out-of-hole-v3", 190, "pick-and-place"),
+    TaskSpec("bin-picking-v3", 410, "pick-and-place"),
+    TaskSpec("push-v3", 150, "push"),
+    TaskSpec("plate-slide-v3", 110, "push"),
+    TaskSpec("coffee-pull-v3", 170, "push"),
+    TaskSpec("peg-insert-side-v3", 500, "peg insertion"),
+    TaskSpec("assembly-v3", 160, "assembly"),
+    TaskSpec("disassemble-v3", 470, "assembly"),
+    TaskSpec("shelf-place-v3", 190, "shelf placing"),
+    TaskSpec("sweep-into-v3", 100, "sweeping"),
+    TaskSpec("sweep-v3", 170, "sweeping"),
+    TaskSpec("hammer-v3", 120, "hammering"),
+    TaskSpec("basketball-v3", 500, "basketball"),
+    TaskSpec("reach-v3", 110, "reaching"),
+    TaskSpec("stick-push-v3", 130, "tool use"),
+)
+
+TASKS: dict[str, TaskSpec] = {spec.env_id: spec for spec in _TASKS}

@@ -1,0 +1,377 @@
+"""ARSQ policies: soft value and auto-regressive dimensional soft advantage networks.
+
+Reference: Qian et al., "Learning from Suboptimal Data in Continuous Control via
+Auto-Regressive Soft Q-Network" (ARSQ, ICML 2025), sections 4.2-4.3, appendix B.1 and B.3.
+
+The two value networks (and the two advantage networks) are held as one two-member
+*ensemble* each: separate parameters, but evaluated by batched matrix products, so that the
+pair costs one set of kernel launches instead of two. That matters most when acting, which
+runs one small forward pass per (level, dimension) position.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+from torch import nn
+from torch.nn import functional as F
+
+from sb3_c2f.common.networks import C2FFeaturesExtractor
+from sb3_c2f.common.policies import C2FPolicy
+
+
+def _orthogonal_(weight: th.Tensor) -> None:
+    """Orthogonal init of each member's ``[in, out]`` matrix, as ``nn.Linear`` would get it."""
+    for member in weight.data:
+        tmp = th.empty(member.shape[1], member.shape[0])
+        nn.init.orthogonal_(tmp)
+        member.copy_(tmp.t())
+
+
+class EnsembleLinear(nn.Module):
+    """``E`` independent linear layers applied with one batched matmul: ``[E, R, in] -> [E, R, out]``."""
+
+    def __init__(self, n_members: int, in_features: int, out_features: int, bias: bool = True) -> None:
+        super().__init__()
+        self.weight = nn.Parameter(th.empty(n_members, in_features, out_features))
+        self.bias = nn.Parameter(th.zeros(n_members, 1, out_features)) if bias else None
+        _orthogonal_(self.weight)
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        if self.bias is None:
+            return th.bmm(x, self.weight)
+        return th.baddbmm(self.bias, x, self.weight)
+
+
+class EnsembleLayerNorm(nn.Module):
+    """Layer norm over the last axis with a per-member affine transform."""
+
+    def __init__(self, n_members: int, width: int) -> None:
+        super().__init__()
+        self.width = width
+        self.weight = nn.Parameter(th.ones(n_members, 1, width))
+        self.bias = nn.Parameter(th.zeros(n_members, 1, width))
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        return th.addcmul(self.bias, F.layer_norm(x, (self.width,)), self.weight)
+
+
+class _EnsembleMLP(nn.Module):
+    """Shared layout of the value and advantage ensembles.
+
+    The first linear layer is kept as one weight ``[E, in, H]`` over the concatenated input
+    so that callers can apply it to parts of the input separately (features once per
+    observation, the rest per position); every hidden layer is ``(Linear -> [LayerNorm] ->
+    activation)``. Linears are bias-free when a layer norm follows (it has its own shift).
+    """
+
+    def __init__(
+        self,
+        n_members: int,
+        input_dim: int,
+        net_arch: list[int],
+        activation_fn: type[nn.Module],
+        layer_norm: bool,
+    ) -> None:
+        super().__init__()
+        if not net_arch:
+            raise ValueError("net_arch needs at least one hidden layer")
+        self.n_members = n_members
+        self.in_weight = nn.Parameter(th.empty(n_members, input_dim, net_arch[0]))
+        _orthogonal_(self.in_weight)
+        self.in_bias = None if layer_norm else nn.Parameter(th.zeros(n_members, 1, net_arch[0]))
+        self.in_norm: nn.Module = EnsembleLayerNorm(n_members, net_arch[0]) if layer_norm else nn.Identity()
+        self.activation = activation_fn()
+        layers: list[nn.Module] = []
+        for last, width in zip(net_arch[:-1], net_arch[1:], strict=True):
+            layers.append(EnsembleLinear(n_members, last, width, bias=not layer_norm))
+            if layer_norm:
+                layers.append(EnsembleLayerNorm(n_members, width))
+            layers.append(activation_fn())
+        self.hidden = nn.Sequential(*layers)
+        self.hidden_dim = net_arch[-1]
+
+    def body(self, pre: th.Tensor) -> th.Tensor:
+        """From the first layer's pre-activation ``[E, R, H0]`` to the last hidden layer ``[E, R, H]``."""
+        if self.in_bias is not None:
+            pre = pre + self.in_bias
+        return self.hidden(self.activation(self.in_norm(pre)))
+
+
+class ValueEnsemble(_EnsembleMLP):
+    """Soft value networks ``V_1 .. V_E``: features ``[N, F]`` -> ``[E, N]``."""
+
+    def __init__(
+        self,
+        features_dim: int,
+        net_arch: list[int],
+        activation_fn: type[nn.Module] = nn.SiLU,
+        layer_norm: bool = True,
+        n_members: int = 2,
+    ) -> None:
+        super().__init__(n_members, features_dim, net_arch, activation_fn, layer_norm)
+        self.head = EnsembleLinear(n_members, net_arch[-1], 1)
+        nn.init.zeros_(self.head.weight)
+
+    def forward(self, features: th.Tensor) -> th.Tensor:
+        pre = th.matmul(features, self.in_weight)  # [N, F] @ [E, F, H] -> [E, N, H]
+        return self.head(self.body(pre)).squeeze(-1)
+
+
+class AdvantageEnsemble(_EnsembleMLP):
+    """Dimensional soft advantage networks ``A_1 .. A_E``: one backbone shared by all positions,
+    one linear head per (level, dimension) position.
+
+    The input of position ``p`` is ``[features, current centroids (D), one-hot(p) (P)]``. The
+    first layer is linear, so it is applied piecewise: the features part once per observation,
+    the centroid part per position, and the one-hot part is the ``p``-th row of its weight
+    (a learned per-position bias). This is the same function as the concatenated input.
+
+    :param features_dim: ``F``
+    :param action_dim: ``D``
+    :param n_positions: ``P = L * D``
+    :param bins: ``B``
+    :param net_arch: backbone widths
+    :param activation_fn: backbone activation
+    :param layer_norm: LayerNorm after each backbone linear
+    :param n_members: ``E`` (2: the two advantage networks of ARSQ)
+    """
+
+    def __init__(
+        self,
+        features_dim: int,
+        action_dim: int,
+        n_positions: int,
+        bins: int,
+        net_arch: list[int],
+        activation_fn: type[nn.Module] = nn.SiLU,
+        layer_norm: bool = True,
+        n_members: int = 2,
+    ) -> None:
+        super().__init__(n_members, features_dim + action_dim + n_positions, net_arch, activation_fn, layer_norm)
+        self.features_dim, self.action_dim, self.n_positions, self.bins = features_dim, action_dim, n_positions, bins
+        # Zero heads: every bin starts with the same advantage, so acting starts uniformly random.
+        self.head_weight = nn.Parameter(th.zeros(n_members, n_positions, self.hidden_dim, bins))
+        self.head_bias = nn.Parameter(th.zeros(n_members, n_positions, 1, bins))
+
+    def features_part(self, features: th.Tensor) -> th.Tensor:
+        """First-layer contribution of the features, computed once per observation: ``[N, F] -> [E, N, H0]``."""
+        return th.matmul(features, self.in_weight[:, : self.features_dim])
+
+    def forward(self, features_part: th.Tensor, centroids: th.Tensor, positions: th.Tensor) -> th.Tensor:
+        """Unnormalised head outputs ``u`` for ``K`` positions of every row.
+
+        :param features_part: ``[E, N, H0]`` from :meth:`features_part`
+        :param centroids: ``[K, N, D]`` current centroids seen at each position
+        :param positions: ``[K]`` long, which positions
+        :return: ``[E, K, N, B]``
+        """
+        e, n, h0 = features_part.shape
+        k = centroids.shape[0]
+        f, d = self.features_dim, self.action_dim
+        centroids = centroids.to(features_part.dtype).reshape(1, k * n, d)
+        pre = th.matmul(centroids, self.in_weight[:, f : f + d]).view(e, k, n, h0)
+        pos_bias = self.in_weight[:, f + d :].index_select(1, positions).unsqueeze(2)  # [E, K, 1, H0]
+        pre = pre + features_part.unsqueeze(1) + pos_bias
+        hidden = self.body(pre.view(e, k * n, h0)).view(e, k, n, self.hidden_dim)
+        # All position heads in one batched matmul: [E, K, N, H] @ [E, K, H, B].
+        heads = self.head_weight.index_select(1, positions)
+        return th.matmul(hidden, heads) + self.head_bias.index_select(1, positions)
+
+
+class ARSQPolicy(C2FPolicy):
+    """ARSQ policy: features, two soft value networks, two advantage networks, their EMA
+    targets, and position-by-position acting.
+
+    Positions are the ``L * D`` (level, dimension) pairs, levels outer and dimensions inner
+    (``dims_outer=True``: the paper's "Swap" ablation, section 5.4). Each advantage head is
+    normalised, ``A = u - alpha * logsumexp(u / alpha)``, so that ``sum_bins exp(A / alpha) = 1``
+    (theorem 4.3) and ``Q(s, a) = V(s) + sum_p A_p(s, a_<p, a_p)``. Acting (appendix B.1,
+    algorithm 2) takes ``min(A_1, A_2)`` at each position and samples from
+    ``softmax(min(A_1, A_2) / alpha)``, or takes its argmax when deterministic.
+
+    :param observation_space: observation space
+    :param action_space: bounded Box action space
+    :param lr_schedule: learning-rate schedule
+    :param levels: coarse-to-fine levels ``L``
+    :param bins: bins per level ``B``
+    :param alpha: temperature of soft Q-learning
+    :param net_arch: advantage backbone widths (paper: 3 x 512)
+    :param value_net_arch: value network widths (default: ``net_arch``)
+    :param activation_fn: activation (paper: SiLU with LayerNorm on RLBench, Tanh on D4RL)
+    :param layer_norm: LayerNorm after each hidden linear (paper: on RLBench, off on D4RL)
+    :param act_with: ``"target"`` (paper, RLBench) or ``"online"`` (D4RL) advantage networks for acting
+    :param dims_outer: position order with dimensions outer and levels inner (ablation)
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Box,
+        lr_schedule: Schedule,
+        levels: int = 3,
+        bins: int = 5,
+        alpha: float = 0.001,
+        net_arch: list[int] | None = None,
+        value_net_arch: list[int] | None = None,
+        activation_fn: type[nn.Module] = nn.SiLU,
+        layer_norm: bool = True,
+        act_with: str = "target",
+        dims_outer: bool = False,
+        features_extractor_class: type[C2FFeaturesExtractor] = C2FFeaturesExtractor,
+        features_extractor_kwargs: dict[str, Any] | None = None,
+        normalize_images: bool = True,
+        optimizer_class: type[th.optim.Optimizer] = th.optim.AdamW,
+        optimizer_kwargs: dict[str, Any] | None = None,
+    ) -> None:
+        super().__init__(
+            observation_space,
+            action_space,
+            lr_schedule,
+            levels=levels,
+            bins=bins,
+            features_extractor_class=features_extractor_class,
+            features_extractor_kwargs=features_extractor_kwargs,
+            normalize_images=normalize_images,
+            optimizer_class=optimizer_class,
+            optimizer_kwargs=optimizer_kwargs,
+        )
+        if act_with not in ("target", "online"):
+            raise ValueError(f"act_with must be 'target' or 'online', got {act_with!r}")
+        if alpha <= 0:
+            raise ValueError(f"alpha must be positive, got {alpha}")
+        self.alpha = alpha
+        self.net_arch = list(net_arch) if net_arch is not None else [512, 512, 512]
+        self.value_net_arch = list(value_net_arch) if value_net_arch is not None else list(self.net_arch)
+        self.activation_fn, self.layer_norm = activation_fn, layer_norm
+        self.act_with, self.dims_outer = act_with, dims_outer
+        self.n_positions = levels * self.action_dim
+        level_of, dim_of = self.c2f.position_order(dims_outer)
+        self.register_buffer("position_levels", level_of, persistent=False)
+        self.register_buffer("position_dims", dim_of, persistent=False)
+        self.register_buffer("positions", th.arange(self.n_positions), persistent=False)
+        self.register_buffer("refined", self.c2f.refined_levels(dims_outer), persistent=False)
+        self._order = list(zip(level_of.tolist(), dim_of.tolist(), strict=True))
+
+        self.value_net = ValueEnsemble(self.features_dim, self.value_net_arch, activation_fn, layer_norm)
+        self.advantage_net = AdvantageEnsemble(
+            self.features_dim, self.action_dim, self.n_positions, bins, self.net_arch, activation_fn, layer_norm
+        )
+        self.value_net_target = copy.deepcopy(self.value_net).requires_grad_(False)
+        self.advantage_net_target = copy.deepcopy(self.advantage_net).requires_grad_(False)
+        params = [*self.features_extractor.parameters(), *self.value_net.parameters(), *self.advantage_net.parameters()]
+        self.optimizer = self.optimizer_class(params, lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]
+
+    # --- values -------------------------------------------------------------------------------
+    def normalize(self, u: th.Tensor) -> th.Tensor:
+        """Dimensional soft advantage (eq. 16): ``u - alpha * logsumexp(u / alpha)`` over bins."""
+        return u - self.alpha * th.logsumexp(u / self.alpha, dim=-1, keepdim=True)
+
+    def position_bins(self, indices: th.Tensor) -> th.Tensor:
+        """Bin chosen at each position: ``[N, L, D] -> [P, N]``."""
+        return indices[:, self.position_levels, self.position_dims].t()
+
+    def advantages(self, features: th.Tensor, indices: th.Tensor, target: bool = False) -> th.Tensor:
+        """All ``P`` positions in one pass, teacher-forced on ``indices`` ``[N, L, D]``.
+
+        :return: normalised advantages of every bin, ``[E, P, N, B]``
+        """
+        net = self.advantage_net_target if target else self.advantage_net
+        centroids = self.c2f.position_inputs(indices, self.refined).transpose(0, 1)  # [P, N, D]
+        return self.normalize(net(net.features_part(features), centroids, self.positions))
+
+    def values(self, features: th.Tensor, target: bool = False) -> th.Tensor:
+        """Soft values ``[E, N]``."""
+        return (self.value_net_target if target else self.value_net)(features)
+
+    def taken_advantages(self, advantages: th.Tensor, indices: th.Tensor) -> th.Tensor:
+        """Advantage of the taken bin at each position: ``[E, P, N, B]`` -> ``[E, P, N]``."""
+        bins = self.position_bins(indices).unsqueeze(0).expand(advantages.shape[0], -1, -1)
+        return advantages.gather(-1, bins.unsqueeze(-1)).squeeze(-1)
+
+    def q_values(self, obs: PyTorchObs, actions: th.Tensor) -> th.Tensor:
+        """``V_i(s) + sum_p A_i`` of each pair (online networks): ``[E, N]``."""
+        features = self.extract(obs)
+        indices = self.c2f.encode(actions)
+        return self.values(features) + self.taken_advantages(self.advantages(features, indices), indices).sum(dim=1)
+
+    def q_value(self, obs: PyTorchObs, actions: th.Tensor) -> th.Tensor:
+        """``min_i (V_i(s) + sum_p A_i(s, a_<p, a_p))`` over the two online pairs, one per row."""
+        return self.q_values(obs, actions).min(dim=0).values
+
+    def action_log_prob(self, obs: PyTorchObs, actions: th.Tensor, target: bool | None = None) -> th.Tensor:
+        """Log-probability of ``actions`` under the acting distribution, teacher-forced.
+
+        ``sum_p log softmax(min_i A_i / alpha)[a_p]`` with the networks used for acting
+        (``target=None``: those of ``act_with``).
+        """
+        target = self.act_with == "target" if target is None else target
+        indices = self.c2f.encode(actions)
+        adv = self.advantages(self.extract(obs), indices, target=target).min(dim=0).values  # [P, N, B]
+        logp = F.log_softmax(adv / self.alpha, dim=-1)
+        return logp.gather(-1, self.position_bins(indices).unsqueeze(-1)).squeeze(-1).sum(dim=0)
+
+    # --- acting -------------------------------------------------------------------------------
+    def act(self, features: th.Tensor, target: bool = False, deterministic: bool = False) -> th.Tensor:
+        """Position-by-position action selection with ``min(A_1, A_2)`` (algorithm 2).
+
+        The same function as :meth:`advantages` evaluated one position at a time, written
+        for latency: the first layer's pre-activation is kept and updated in place of the
+        input (choosing a bin moves one centroid, i.e. adds one column of the first weight),
+        so each position costs the backbone above the first layer and one head.
+
+        :return: bin indices ``[N, L, D]``
+        """
+        net = self.advantage_net_target if target else self.advantage_net
+        n, f, dims = features.shape[0], net.features_dim, self.action_dim
+        w_centroid = net.in_weight[:, f : f + dims]  # [E, D, H0]
+        w_position = net.in_weight[:, f + dims :]  # [E, P, H0]
+        pre = net.features_part(features)  # all centroids start at 0
+        indices = th.empty(n, self.levels, dims, dtype=th.long, device=features.device)
+        half = (self.bins - 1) / 2.0
+        for p, (level, dim) in enumerate(self._order):
+            hidden = net.body(pre + w_position[:, p : p + 1])
+            u = th.baddbmm(net.head_bias[:, p], hidden, net.head_weight[:, p])  # [E, N, B]
+            # log_softmax(u / alpha) = A / alpha: the min over the two networks, scaled by 1 / alpha.
+            scores = F.log_softmax(u / self.alpha, dim=-1).min(dim=0).values
+            if not deterministic:
+                # Gumbel-max: one sample per row from softmax(min_i A_i / alpha).
+                scores = scores - th.empty_like(scores).exponential_().log()
+            chosen = scores.argmax(dim=-1)
+            indices[:, level, dim] = chosen
+            if p + 1 < self.n_positions:
+                # The chosen sub-interval's centroid moves by (chosen - (B - 1) / 2) times its width.
+                shift = (chosen - half).mul_(2.0 / self.bins ** (level + 1))
+                pre = th.addcmul(pre, shift.view(1, n, 1), w_centroid[:, dim : dim + 1])
+        return indices
+
+    def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+        indices = self.act(self.extract(observation), target=self.act_with == "target", deterministic=deterministic)
+        return self.c2f.decode(indices)
+
+    def forward(self, obs: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+        return self._predict(obs, deterministic=deterministic)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            alpha=self.alpha,
+            net_arch=self.net_arch,
+            value_net_arch=self.value_net_arch,
+            activation_fn=self.activation_fn,
+            layer_norm=self.layer_norm,
+            act_with=self.act_with,
+            dims_outer=self.dims_outer,
+        )
+        return data
+
+
+MlpPolicy = ARSQPolicy
+CnnPolicy = ARSQPolicy
+MultiInputPolicy = ARSQPolicy
+
+__all__ = ["ARSQPolicy", "AdvantageEnsemble", "CnnPolicy", "MlpPolicy", "MultiInputPolicy", "ValueEnsemble"]

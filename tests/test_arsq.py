@@ -1,0 +1,250 @@
+"""ARSQ: theorem 4.3 numerically, teacher forcing against acting, losses, presets and ablation switches."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+import torch as th
+from conftest import TINY
+from stable_baselines3.common.torch_layers import FlattenExtractor
+from torch import nn
+
+import c2f_envs.toy as toy
+from sb3_c2f import ARSQ
+from sb3_c2f.arsq.policies import ARSQPolicy
+from sb3_c2f.common.buffers import DemoReplayBufferSamples
+
+
+def make_model(
+    levels: int = 2, bins: int = 3, dim: int = 2, alpha: float = 0.5, noise: float | None = None, **kwargs
+) -> ARSQ:
+    """A tiny ARSQ on FineReach with random (non-zero) heads, so that advantages differ across bins.
+
+    Parameters are perturbed by ``noise`` (default: ``alpha``) so that no bin takes all the mass.
+    """
+    model = ARSQ("MlpPolicy", toy.FineReachEnv(dim=dim), levels=levels, bins=bins, alpha=alpha, **{**TINY, **kwargs})
+    th.manual_seed(0)
+    with th.no_grad():
+        for net in (model.advantage_net, model.advantage_net_target, model.value_net, model.value_net_target):
+            for p in net.parameters():
+                p.add_((alpha if noise is None else noise) * th.randn_like(p))
+    return model
+
+
+def obs_batch(model: ARSQ, n: int) -> th.Tensor:
+    rng = np.random.default_rng(0)
+    obs = rng.uniform(-1, 1, size=(n, *model.observation_space.shape)).astype(np.float32)
+    return th.as_tensor(obs)
+
+
+def all_joint_indices(levels: int, bins: int, dim: int) -> th.Tensor:
+    """Every joint action as bin indices, ``[B ** (L * D), L, D]``."""
+    combos = th.tensor(list(itertools.product(range(bins), repeat=levels * dim)))
+    return combos.view(-1, levels, dim)
+
+
+@pytest.mark.parametrize("alpha", [0.001, 0.01, 0.5])
+def test_heads_are_normalised_theorem_4_3_condition(alpha):
+    model = make_model(levels=3, bins=5, dim=2, alpha=alpha)
+    policy = model.policy
+    obs = obs_batch(model, 16)
+    idx = th.randint(0, 5, (16, 3, 2))
+    with th.no_grad():
+        features = policy.extract(obs)
+        adv32 = policy.advantages(features, idx)  # [E, P, N, B]
+        # The identity itself, free of float32 rounding (|u| * eps / alpha is ~1e-3 at alpha = 0.001).
+        policy.advantage_net.double()
+        adv = policy.advantages(features.double(), idx)
+    assert adv.shape == (2, 6, 16, 5)
+    # The advantages really differ across bins (not a trivially uniform head).
+    assert (adv.max(-1).values - adv.min(-1).values).min() > 1e-3
+    sums = th.exp(adv / alpha).sum(-1)
+    th.testing.assert_close(sums, th.ones_like(sums), atol=1e-10, rtol=0)
+    assert (adv <= 0).all()
+    # float32, as trained: within the rounding of A / alpha.
+    tol = 8 * th.finfo(th.float32).eps * adv.abs().max().item() / alpha
+    sums32 = th.exp(adv32.double() / alpha).sum(-1)
+    assert (sums32 - 1).abs().max() <= tol
+    th.testing.assert_close(adv32.double(), adv, atol=1e-4, rtol=1e-5)
+
+
+def test_q_value_is_v_plus_sum_of_advantages():
+    model = make_model(levels=2, bins=3, dim=2)
+    policy = model.policy
+    obs = obs_batch(model, 8)
+    actions = th.rand(8, 2) * 2 - 1
+    with th.no_grad():
+        features = policy.extract(obs)
+        idx = policy.c2f.encode(actions)
+        adv = policy.advantages(features, idx)
+        values = policy.value_net(features)  # [E, N]
+        order = [(0, 0), (0, 1), (1, 0), (1, 1)]  # levels outer, dimensions inner
+        taken = th.tensor([[[adv[i, p, r, idx[r, lv, dm]] for r in range(8)] for p, (lv, dm) in enumerate(order)]
+                           for i in range(2)])
+        expected = values + taken.sum(1)
+        th.testing.assert_close(policy.q_values(obs, actions), expected)
+        th.testing.assert_close(policy.q_value(obs, actions), expected.min(0).values)
+    # The algorithm-level q_value takes env units: FineReach's bounds are [-1, 1].
+    np.testing.assert_allclose(model.q_value(obs.numpy(), actions.numpy()), expected.min(0).values.numpy(), rtol=1e-5)
+
+
+@pytest.mark.parametrize(
+    "levels,bins,dim,dims_outer", [(2, 2, 2, False), (2, 2, 2, True), (1, 3, 3, False), (2, 3, 1, False)]
+)
+def test_joint_action_probabilities_sum_to_one(levels, bins, dim, dims_outer):
+    model = make_model(levels=levels, bins=bins, dim=dim, alpha=0.3, dims_outer=dims_outer)
+    policy = model.policy
+    joint = all_joint_indices(levels, bins, dim)
+    n_obs = 3
+    obs = obs_batch(model, n_obs).repeat_interleave(len(joint), dim=0)
+    idx = joint.repeat(n_obs, 1, 1)
+    actions = policy.c2f.decode(idx)
+    with th.no_grad():
+        # The acting distribution softmax(min(A1, A2) / alpha), one joint action at a time, teacher-forced.
+        probs = policy.action_log_prob(obs, actions).double().exp().view(n_obs, -1)
+        # Each network on its own: exp(sum_p A_i / alpha) is a distribution (theorem 4.3).
+        adv = policy.advantages(policy.extract(obs), idx)
+        per_net = th.exp(policy.taken_advantages(adv, idx).double().sum(1) / policy.alpha).view(2, n_obs, -1)
+    assert probs.shape[1] == bins ** (levels * dim)
+    th.testing.assert_close(probs.sum(-1), th.ones(n_obs, dtype=th.float64), atol=1e-5, rtol=0)
+    th.testing.assert_close(per_net.sum(-1), th.ones(2, n_obs, dtype=th.float64), atol=1e-5, rtol=0)
+    assert probs.max() < 0.99  # not a degenerate point mass
+
+
+@pytest.mark.parametrize("dims_outer", [False, True])
+@pytest.mark.parametrize("target", [False, True])
+def test_deterministic_acting_is_argmax_of_teacher_forced_advantages(dims_outer, target):
+    model = make_model(levels=3, bins=5, dim=3, alpha=0.01, dims_outer=dims_outer)
+    policy = model.policy
+    obs = obs_batch(model, 32)
+    with th.no_grad():
+        features = policy.extract(obs)
+        idx = policy.act(features, target=target, deterministic=True)
+        adv = policy.advantages(features, idx, target=target).min(0).values  # [P, N, B]
+    assert th.equal(adv.argmax(-1), policy.position_bins(idx))
+
+
+def test_position_order_follows_dims_outer_switch():
+    plain = ARSQ("MlpPolicy", toy.FineReachEnv(dim=2), levels=2, **TINY)
+    assert plain.policy._order == [(0, 0), (0, 1), (1, 0), (1, 1)]
+    swapped = ARSQ("MlpPolicy", toy.FineReachEnv(dim=2), levels=2, dims_outer=True, **TINY)
+    assert swapped.policy._order == [(0, 0), (1, 0), (0, 1), (1, 1)]
+
+
+def test_sampling_follows_softmax_of_min_advantage():
+    model = make_model(levels=1, bins=2, dim=2, alpha=0.5, noise=0.1)
+    policy = model.policy
+    policy.act_with = "online"
+    obs = obs_batch(model, 1)
+    joint = all_joint_indices(1, 2, 2)
+    with th.no_grad():
+        expected = policy.action_log_prob(obs.repeat(len(joint), 1), policy.c2f.decode(joint)).exp()
+        th.manual_seed(1)
+        samples = policy.act(policy.extract(obs.repeat(20_000, 1)), target=False, deterministic=False)
+    codes = samples[:, 0, 0] * 2 + samples[:, 0, 1]  # same order as itertools.product
+    freq = th.bincount(codes, minlength=4).float() / len(codes)
+    assert expected.min() > 0.05  # every joint action has visible mass
+    th.testing.assert_close(freq, expected, atol=0.015, rtol=0)
+
+
+def test_bc_losses_match_the_paper_formulas():
+    model = make_model(levels=2, bins=3, dim=2, bc_margin=-0.05)
+    policy = model.policy
+    obs = obs_batch(model, 10)
+    idx = th.randint(0, 3, (10, 2, 2))
+    is_demo = th.tensor([False] * 4 + [True] * 6)
+    with th.no_grad():
+        adv = policy.advantages(policy.extract(obs), idx)  # [E, P, N, B]
+        demo_bins = policy.position_bins(idx)  # [P, N]
+        eq15, eq22 = 0.0, 0.0
+        for i, p, r in itertools.product(range(2), range(4), range(4, 10)):
+            a, k = adv[i, p, r], demo_bins[p, r]
+            others = th.cat([a[:k], a[k + 1 :]])
+            eq15 += th.clamp(others - a[k], min=-0.05).sum() / (4 * 6)
+            eq22 += th.clamp(th.logsumexp(others, 0) - a[k], min=-0.05) / (4 * 6)
+        th.testing.assert_close(model._bc_loss(adv, idx, is_demo), eq15)
+        model.bc_loss = "bc-v"
+        th.testing.assert_close(model._bc_loss(adv, idx, is_demo), eq22)
+        model.bc_loss = "none"
+        assert model._bc_loss(adv, idx, is_demo) == 0
+    with pytest.raises(ValueError, match="bc_loss"):
+        ARSQ("MlpPolicy", "C2F/FineReach-v0", bc_loss="fosd", **TINY)
+
+
+def test_update_encodes_once_per_observation_and_updates_ema_targets():
+    demos = toy.fine_reach_demos(2)
+    model = ARSQ("MlpPolicy", "C2F/FineReach-v0", demonstrations=demos, tau=0.3, **TINY)
+    policy = model.policy
+    model.learn(25)
+    seen = []
+    handle = policy.features_extractor.register_forward_hook(lambda m, inp, out: seen.append(out.shape[0]))
+    before_v = [p.clone() for p in model.value_net_target.parameters()]
+    before_a = [p.clone() for p in model.advantage_net_target.parameters()]
+    model.train(gradient_steps=1, batch_size=8)
+    handle.remove()
+    # obs and next_obs: two extractor calls of one batch each (16 = 8 online + 8 demo rows), none per position.
+    assert seen == [16, 16]
+    for new, old, online in [
+        *zip(model.value_net_target.parameters(), before_v, model.value_net.parameters(), strict=True),
+        *zip(model.advantage_net_target.parameters(), before_a, model.advantage_net.parameters(), strict=True),
+    ]:
+        th.testing.assert_close(new, 0.7 * old + 0.3 * online)
+    assert model.logger.name_to_value["train/demo_fraction"] == 0.5
+    assert np.isfinite(model.logger.name_to_value["train/critic_loss"])
+
+
+def test_td_target_uses_min_of_value_targets():
+    model = make_model(levels=1, bins=2, dim=2, rl_coef=1.0, bc_loss="none")
+    policy = model.policy
+    obs = obs_batch(model, 4)
+    with th.no_grad():
+        v_targ = policy.values(policy.extract(obs), target=True)
+    assert not th.allclose(v_targ[0], v_targ[1])
+    # A one-row batch whose next state is obs[0], with gamma^n = 0.5 and no termination.
+    data = DemoReplayBufferSamples(
+        observations=obs[:1], actions=th.zeros(1, 2), next_observations=obs[:1], dones=th.zeros(1, 1),
+        rewards=th.full((1, 1), 0.25), discounts=th.full((1, 1), 0.5), is_demo=th.zeros(1, dtype=th.bool),
+    )
+    with th.no_grad():
+        q = policy.q_values(obs[:1], th.zeros(1, 2))[:, 0]
+    y = 0.25 + 0.5 * v_targ[:, 0].min()
+    stats = model._update(data)
+    th.testing.assert_close(stats["critic_loss"], (0.5 * (q - y) ** 2).sum())
+
+
+def test_dense_state_preset_and_save_load(tmp_path):
+    model = ARSQ.dense_state("MlpPolicy", "C2F/FineReach-v0", **{**TINY, "policy_kwargs": {"net_arch": [16, 16, 16]}})
+    policy = model.policy
+    assert (policy.alpha, policy.levels, policy.bins, policy.act_with) == (0.01, 2, 7, "online")
+    assert isinstance(policy.optimizer, th.optim.Adam) and not isinstance(policy.optimizer, th.optim.AdamW)
+    assert isinstance(policy.features_extractor, FlattenExtractor)
+    assert any(isinstance(m, nn.Tanh) for m in policy.advantage_net.modules())
+    assert not any(isinstance(m, nn.LayerNorm | nn.SiLU) for m in policy.modules())
+    assert (model.tau, model.rl_coef, model.bc_margin, model.learning_rate) == (0.005, 1.0, -1.0, 3e-4)
+    assert ARSQ.DENSE_STATE_PRESET["policy_kwargs"]["net_arch"] == [512, 512, 512]  # the override did not leak
+    model.learn(30)
+    obs = np.stack([model.observation_space.sample() for _ in range(4)])
+    before = model.predict(obs, deterministic=True)[0]
+    model.save(tmp_path / "dense")
+    loaded = ARSQ.load(tmp_path / "dense")
+    np.testing.assert_allclose(loaded.predict(obs, deterministic=True)[0], before)
+    assert isinstance(loaded.policy.optimizer, th.optim.Adam) and loaded.policy.alpha == 0.01
+    assert isinstance(loaded.policy, ARSQPolicy)
+
+
+def test_act_with_target_or_online():
+    model = make_model(levels=2, bins=5, dim=2, alpha=0.01)
+    obs = obs_batch(model, 16)
+    policy = model.policy
+    with th.no_grad():
+        online = policy.c2f.decode(policy.act(policy.extract(obs), target=False, deterministic=True))
+        target = policy.c2f.decode(policy.act(policy.extract(obs), target=True, deterministic=True))
+        policy.act_with = "target"
+        assert th.equal(policy._predict(obs, deterministic=True), target)
+        policy.act_with = "online"
+        assert th.equal(policy._predict(obs, deterministic=True), online)
+    assert not th.equal(online, target)  # the perturbed targets differ from the online networks
+    with pytest.raises(ValueError, match="act_with"):
+        ARSQ("MlpPolicy", "C2F/FineReach-v0", act_with="ema", **TINY)

@@ -1,0 +1,94 @@
+"""Demo episodes: storage, validation and data-driven action scaling."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium import spaces
+
+import c2f_envs.toy as toy
+from sb3_c2f.common.demos import (
+    check_actions,
+    is_successful,
+    load_episodes,
+    match_observations,
+    resolve_demonstrations,
+    save_episodes,
+    validate_episode,
+)
+from sb3_c2f.common.wrappers import DemoActionScaling, demo_action_bounds
+
+
+def test_save_load_round_trip(tmp_path):
+    episodes = toy.fine_reach_demos(3)
+    episodes[1]["observations"] = {
+        "state": episodes[1]["observations"],
+        "extra": np.zeros((len(episodes[1]["observations"]), 2)),
+    }
+    path = save_episodes(tmp_path / "demos", episodes)
+    assert path.name == "demos.npz" and not list(tmp_path.glob("*.tmp"))
+    loaded = load_episodes(path)
+    assert len(loaded) == 3
+    for a, b in zip(episodes, loaded, strict=True):
+        assert a["seed"] == b["seed"]
+        np.testing.assert_array_equal(a["actions"], b["actions"])
+        np.testing.assert_array_equal(a["infos"]["is_success"], b["infos"]["is_success"])
+    np.testing.assert_array_equal(loaded[1]["observations"]["extra"], np.zeros((len(episodes[1]["actions"]) + 1, 2)))
+    assert resolve_demonstrations(str(path))[0]["seed"] == episodes[0]["seed"]
+    with pytest.raises(FileNotFoundError, match="No demonstration file"):
+        load_episodes(tmp_path / "missing.npz")
+
+
+def test_validation_errors():
+    ep = toy.fine_reach_demos(1)[0]
+    validate_episode(ep)
+    with pytest.raises(ValueError, match="lacks"):
+        validate_episode({k: v for k, v in ep.items() if k != "rewards"})
+    with pytest.raises(ValueError, match="T \\+ 1"):
+        validate_episode({**ep, "observations": ep["observations"][:-1]})
+    with pytest.raises(TypeError, match="list of episode dicts"):
+        resolve_demonstrations(ep)
+    assert is_successful(ep)
+    assert not is_successful({**ep, "infos": {"is_success": np.zeros(len(ep["actions"]), dtype=bool)}})
+
+
+def test_observation_matching_transposes_images_and_names_mismatches():
+    space = spaces.Box(0, 255, shape=(3, 8, 8), dtype=np.uint8)
+    hwc = np.zeros((4, 8, 8, 3), dtype=np.uint8)
+    assert match_observations(hwc, space).shape == (4, 3, 8, 8)
+    with pytest.raises(ValueError, match="same observation settings"):
+        match_observations(np.zeros((4, 16, 16, 3), dtype=np.uint8), space)
+    dict_space = spaces.Dict({"cam": space})
+    with pytest.raises(ValueError, match="lack keys"):
+        match_observations({"other": hwc}, dict_space)
+
+
+def test_check_actions_bounds():
+    space = spaces.Box(-1.0, 1.0, shape=(2,))
+    assert check_actions(np.full((3, 2), 1.0005), space).max() == 1.0
+    with pytest.raises(ValueError, match="outside the env's action bounds"):
+        check_actions(np.full((3, 2), 1.5), space)
+
+
+def test_demo_action_scaling_bounds_and_round_trip():
+    space = spaces.Box(-1.0, 1.0, shape=(3,))
+    episodes = [
+        {
+            "observations": np.zeros((3, 1)),
+            "actions": np.array([[0.1, -0.2, 0.0], [0.05, -0.5, 1.0]]),
+            "rewards": np.zeros(2),
+            "terminations": np.zeros(2, bool),
+            "truncations": np.zeros(2, bool),
+        }
+    ]
+    low, high = demo_action_bounds(episodes, space, keep_dims=(-1,))
+    np.testing.assert_allclose(low, [0.05 - 0.01, -0.5 - 0.1, -1.0])
+    np.testing.assert_allclose(high, [0.1 + 0.02, -0.2 + 0.04, 1.0])
+    env = gym.make("C2F/FineReach-v0", dim=3)
+    wrapped = DemoActionScaling(env, low, high)
+    assert wrapped.action_space == spaces.Box(-1.0, 1.0, shape=(3,))
+    scaled = wrapped.scale_episodes(episodes)[0]["actions"]
+    assert np.all(np.abs(scaled) <= 1.0)
+    np.testing.assert_allclose(wrapped.action(scaled), episodes[0]["actions"], atol=1e-6)
+    np.testing.assert_allclose(wrapped.action(np.array([-1.0, -1.0, -1.0])), low)
+    with pytest.raises(ValueError, match="bounded Box"):
+        DemoActionScaling(gym.make("CartPole-v1"), low, high)
