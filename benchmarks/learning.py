@@ -87,7 +87,7 @@ def run_pendulum(seed: int, args: argparse.Namespace) -> dict[str, Any]:
     model = CQN(
         "MlpPolicy",
         "Pendulum-v1",
-        v_min=-150.0,
+        v_min=-300.0,
         v_max=0.0,
         learning_rate=3e-4,
         weight_decay=0.0,

@@ -17,6 +17,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from c2f_envs.demos import EpisodeRecorder
+
 
 class FineReachEnv(gym.Env):
     """Sparse-reward precision reaching.
@@ -86,30 +88,15 @@ def fine_reach_demos(n_episodes: int, seed: int = 0, **env_kwargs: Any) -> list[
     ep_seed = seed
     while len(episodes) < n_episodes:
         obs, _ = env.reset(seed=ep_seed)
-        observations, actions, rewards, terms, truncs, successes = [obs], [], [], [], [], []
+        rec = EpisodeRecorder(obs, ep_seed)
         done = False
         while not done:
             action = expert.expert_action()
             obs, reward, terminated, truncated, info = env.step(action)
-            observations.append(obs)
-            actions.append(action)
-            rewards.append(reward)
-            terms.append(terminated)
-            truncs.append(truncated)
-            successes.append(info["is_success"])
+            rec.add(obs, action, float(reward), terminated, truncated, info)
             done = terminated or truncated
-        if successes[-1]:
-            episodes.append(
-                {
-                    "observations": np.stack(observations),
-                    "actions": np.stack(actions),
-                    "rewards": np.asarray(rewards, dtype=np.float32),
-                    "terminations": np.asarray(terms),
-                    "truncations": np.asarray(truncs),
-                    "infos": {"is_success": np.asarray(successes)},
-                    "seed": ep_seed,
-                }
-            )
+        if rec.successes[-1]:
+            episodes.append(rec.episode())
         ep_seed += 1
     env.close()
     return episodes

@@ -20,7 +20,7 @@ Pendulum-v1:
   learning_starts: 1000
   learning_rate: !!float 3e-4
   weight_decay: 0.0
-  v_min: -150.0
+  v_min: -300.0
   v_max: 0.0
   rl_coef: 1.0
   bc_loss: "none"
@@ -36,7 +36,7 @@ C2F/MW-drawer-open-v3:
   n_timesteps: !!float 3e4
   policy_kwargs: "dict(net_arch=[512, 512])"
 
-C2F/MW-button-press-topdown-v3:
+C2F/MW-button-press-v3:
   <<: *default
   n_timesteps: !!float 3e4
   policy_kwargs: "dict(net_arch=[512, 512])"

@@ -40,7 +40,7 @@ def _stack_observations(observations: list[Any]) -> np.ndarray | dict[str, np.nd
     return np.stack(observations)
 
 
-class _Recorder:
+class EpisodeRecorder:
     """Collects one episode's transitions in the Minari layout."""
 
     def __init__(self, first_obs: Any, seed: int) -> None:
@@ -170,7 +170,7 @@ def record_episode(env: gym.Env, seed: int, actions: np.ndarray) -> Episode:
     Playback stops early if the episode terminates or is truncated.
     """
     obs, _ = env.reset(seed=seed)
-    rec = _Recorder(obs, seed)
+    rec = EpisodeRecorder(obs, seed)
     for action in actions:
         obs, reward, terminated, truncated, info = env.step(action)
         rec.add(obs, action, float(reward), terminated, truncated, info)

@@ -17,6 +17,7 @@ times the frame stack. Low-dim arrays keep the observation space's dtype.
 
 from __future__ import annotations
 
+import os
 import warnings
 from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple
@@ -101,6 +102,14 @@ class TransitionStore:
 
     def size(self) -> int:
         return self.capacity if self.full else self.pos
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of all arrays once written (numpy commits the memory lazily)."""
+        obs = [*self.observations.values()] if isinstance(self.observations, dict) else [self.observations]
+        nxt = [*self.next_observations.values()] if isinstance(self.next_observations, dict) else [self.next_observations]
+        arrays = [*obs, *nxt, self.actions, self.rewards, self.terminations, self.ends, self.next_row, self.prev_row]
+        return sum(a.nbytes for a in arrays) + self.stamp.nbytes
 
     def add(
         self,
@@ -244,6 +253,7 @@ class DemoReplayBuffer(ReplayBuffer):
         self.relabel_successes = relabel_successes
         self.online = TransitionStore(buffer_size, observation_space, self.action_dim)
         self.demos = TransitionStore(demo_buffer_size or buffer_size, observation_space, self.action_dim)
+        _warn_if_too_large((self.online, self.demos))
         self.n_relabelled = 0
         self.end_episodes()
 
@@ -402,6 +412,20 @@ def _concat(parts: list[NumpyObs]) -> NumpyObs:
     if isinstance(parts[0], dict):
         return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}  # type: ignore[index]
     return np.concatenate(parts)  # type: ignore[arg-type]
+
+
+def _warn_if_too_large(stores: Sequence[TransitionStore]) -> None:
+    """numpy allocates lazily, so a buffer larger than memory fails late: say so up front."""
+    try:
+        pages, page_size = os.sysconf("SC_AVPHYS_PAGES"), os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):  # not available on this platform
+        return
+    total = sum(store.nbytes for store in stores)
+    if total > pages * page_size:
+        warnings.warn(
+            f"The replay buffer needs {total / 1e9:.1f} GB when full but only {pages * page_size / 1e9:.1f} GB "
+            "of memory are free: lower buffer_size (and demo_buffer_size)."
+        )
 
 
 def _info_success(info: dict[str, Any]) -> bool:

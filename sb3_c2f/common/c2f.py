@@ -6,7 +6,7 @@ interval width is ``2 / bins**L``. An action is therefore a base-``bins`` number
 ``L`` digits per dimension; the executed action is the centroid of the finest interval.
 
 References: Seo et al., "Continuous Control with Coarse-to-fine Reinforcement Learning"
-(CQN, 2024), section 3; Qian et al., "Learning from Suboptimal Data in Continuous
+(CQN, 2024), section 3; Liu et al., "Learning from Suboptimal Data in Continuous
 Control via Auto-Regressive Soft Q-Network" (ARSQ, 2025), section 4.
 
 All functions are batched over any leading shape and have no Python loop over batch

@@ -15,13 +15,14 @@ atomically (:func:`save_episodes` / :func:`load_episodes`). Minari datasets are 
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+
+from sb3_c2f.common.utils import atomic_write
 
 Episode = dict[str, Any]
 DemoSource = str | os.PathLike | Sequence[Episode]
@@ -149,16 +150,7 @@ def save_episodes(path: str | os.PathLike, episodes: Sequence[Episode]) -> Path:
                     arrays[f"ep{i}/{key}/{sub}"] = np.asarray(arr)
             else:
                 arrays[f"ep{i}/{key}"] = np.asarray(value)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez_compressed(f, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write(path, "npz", lambda f: np.savez_compressed(f, **arrays))
     return path
 
 

@@ -1,7 +1,7 @@
 """Behaviour-cloning losses on demo rows, shared by CQN and ARSQ.
 
 References: CQN (Seo et al., 2024), appendix A (margin and first-order stochastic
-dominance losses); ARSQ (Qian et al., 2025), section 4.3 and appendix B.2 (BC on advantages,
+dominance losses); ARSQ (Liu et al., 2025), section 4.3 and appendix B.2 (BC on advantages,
 BC-v). ARSQ's ``max(A(bin) - A(demo), C_m)`` equals CQN's margin term ``relu(m - (Q(demo) -
 Q(bin)))`` minus the constant ``m`` with ``C_m = -m``, so one function serves both.
 """
