@@ -10,7 +10,7 @@ Usage::
     python benchmarks/learning.py --task finereach --seeds 0 1 2
     python benchmarks/learning.py --task pendulum --seeds 0 1
 
-Results go to ``benchmarks/results/learning_<task>.json`` (and ``.md``).
+Results go to ``benchmarks/results/learning_<task>.json``.
 """
 
 from __future__ import annotations

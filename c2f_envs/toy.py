@@ -24,7 +24,8 @@ class FineReachEnv(gym.Env):
     """Sparse-reward precision reaching.
 
     Observation: ``[position (D), target - position (D), clip((target - position) / step_size, -1, 1) (D)]``;
-    the last part is the expert's action, so the task tests action resolution, not perception.
+    the last part is the action that would reach the target in one step, so the task tests action
+    resolution, not perception.
 
     :param dim: number of action dimensions ``D``
     :param step_size: displacement per unit action
@@ -75,8 +76,11 @@ class FineReachEnv(gym.Env):
         return img
 
     def expert_action(self) -> np.ndarray:
-        """Move straight to the target, as far as one step allows."""
-        return np.clip((self._target - self._pos) / self.step_size, -1.0, 1.0).astype(np.float32)
+        """Proportional controller: cover half of the remaining offset per step (at most one full step).
+
+        Halving the error gives demonstrations with actions of every size, not only saturated ones.
+        """
+        return np.clip(0.5 * (self._target - self._pos) / self.step_size, -1.0, 1.0).astype(np.float32)
 
 
 def fine_reach_demos(n_episodes: int, seed: int = 0, **env_kwargs: Any) -> list[dict[str, Any]]:

@@ -5,7 +5,7 @@ The agent sees a constant observation, picks a 2-D action in ``[-1, 1]^2``, gets
 landscape. Used by ``motivating_example.py`` (ARSQ paper, Fig. 1 and appendix C.1), by
 ``benchmarks/arsq_error_analysis.py`` (appendix G, Table 4) and by the tests.
 
-Reference: Qian et al., "Learning from Suboptimal Data in Continuous Control via
+Reference: Liu et al., "Learning from Suboptimal Data in Continuous Control via
 Auto-Regressive Soft Q-Network" (ARSQ, 2025), appendices C.1 and G.
 """
 

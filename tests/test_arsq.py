@@ -24,7 +24,8 @@ def make_model(
 
     Parameters are perturbed by ``noise`` (default: ``alpha``) so that no bin takes all the mass.
     """
-    model = ARSQ("MlpPolicy", toy.FineReachEnv(dim=dim), levels=levels, bins=bins, alpha=alpha, **{**TINY, **kwargs})
+    kwargs = {**TINY, "seed": 0, **kwargs}
+    model = ARSQ("MlpPolicy", toy.FineReachEnv(dim=dim), levels=levels, bins=bins, alpha=alpha, **kwargs)
     th.manual_seed(0)
     with th.no_grad():
         for net in (model.advantage_net, model.advantage_net_target, model.value_net, model.value_net_target):
@@ -59,7 +60,7 @@ def test_heads_are_normalised_theorem_4_3_condition(alpha):
         adv = policy.advantages(features.double(), idx)
     assert adv.shape == (2, 6, 16, 5)
     # The advantages really differ across bins (not a trivially uniform head).
-    assert (adv.max(-1).values - adv.min(-1).values).min() > 1e-3
+    assert (adv.max(-1).values - adv.min(-1).values).min() > 0.1 * alpha
     sums = th.exp(adv / alpha).sum(-1)
     th.testing.assert_close(sums, th.ones_like(sums), atol=1e-10, rtol=0)
     assert (adv <= 0).all()
@@ -81,8 +82,9 @@ def test_q_value_is_v_plus_sum_of_advantages():
         adv = policy.advantages(features, idx)
         values = policy.value_net(features)  # [E, N]
         order = [(0, 0), (0, 1), (1, 0), (1, 1)]  # levels outer, dimensions inner
-        taken = th.tensor([[[adv[i, p, r, idx[r, lv, dm]] for r in range(8)] for p, (lv, dm) in enumerate(order)]
-                           for i in range(2)])
+        taken = th.tensor(
+            [[[adv[i, p, r, idx[r, lv, dm]] for r in range(8)] for p, (lv, dm) in enumerate(order)] for i in range(2)]
+        )
         expected = values + taken.sum(1)
         th.testing.assert_close(policy.q_values(obs, actions), expected)
         th.testing.assert_close(policy.q_value(obs, actions), expected.min(0).values)
@@ -129,8 +131,18 @@ def test_deterministic_acting_is_argmax_of_teacher_forced_advantages(dims_outer,
 def test_position_order_follows_dims_outer_switch():
     plain = ARSQ("MlpPolicy", toy.FineReachEnv(dim=2), levels=2, **TINY)
     assert plain.policy._order == [(0, 0), (0, 1), (1, 0), (1, 1)]
-    swapped = ARSQ("MlpPolicy", toy.FineReachEnv(dim=2), levels=2, dims_outer=True, **TINY)
+    swapped = ARSQ(
+        "MlpPolicy",
+        toy.FineReachEnv(dim=2),
+        levels=2,
+        dims_outer=True,
+        bc_loss="bc-v",
+        demonstrations=toy.fine_reach_demos(1),
+        **TINY,
+    )
     assert swapped.policy._order == [(0, 0), (1, 0), (0, 1), (1, 1)]
+    swapped.learn(30)
+    assert swapped._n_updates == 10 and np.isfinite(swapped.logger.name_to_value["train/bc_loss"])
 
 
 def test_sampling_follows_softmax_of_min_advantage():
@@ -204,8 +216,13 @@ def test_td_target_uses_min_of_value_targets():
     assert not th.allclose(v_targ[0], v_targ[1])
     # A one-row batch whose next state is obs[0], with gamma^n = 0.5 and no termination.
     data = DemoReplayBufferSamples(
-        observations=obs[:1], actions=th.zeros(1, 2), next_observations=obs[:1], dones=th.zeros(1, 1),
-        rewards=th.full((1, 1), 0.25), discounts=th.full((1, 1), 0.5), is_demo=th.zeros(1, dtype=th.bool),
+        observations=obs[:1],
+        actions=th.zeros(1, 2),
+        next_observations=obs[:1],
+        dones=th.zeros(1, 1),
+        rewards=th.full((1, 1), 0.25),
+        discounts=th.full((1, 1), 0.5),
+        is_demo=th.zeros(1, dtype=th.bool),
     )
     with th.no_grad():
         q = policy.q_values(obs[:1], th.zeros(1, 2))[:, 0]

@@ -27,7 +27,10 @@ def test_folded_dueling_head_equals_v_plus_a_minus_mean():
     h = critic.body(th.cat([feats.unsqueeze(1).expand(4, 3, 6), prev, one_hot], dim=-1))
     adv = critic.advantage(h).view(4, 3, 2, 5, 7)
     value = critic.value(h).view(4, 3, 2, 1, 7)
-    assert th.allclose(out, value + adv - adv.mean(dim=3, keepdim=True), atol=1e-4)
+    expected = value + adv - adv.mean(dim=3, keepdim=True)
+    assert th.allclose(out, expected, atol=1e-4)  # few rows: dueling applied to the outputs
+    folded = critic(feats, prev, slice(None), critic.head_parameters())
+    assert th.allclose(folded, expected, atol=1e-4)  # batches: dueling folded into the head weights
     plain = random_critic(dueling=False)
     assert th.allclose(
         plain(feats, prev, slice(None)),

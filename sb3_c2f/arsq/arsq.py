@@ -1,8 +1,8 @@
 """ARSQ: Auto-Regressive Soft Q-learning.
 
-Reference: Jijia Liu, Feng Gao, Qingmin Liao, Chao Yu, Yu Wang (Qian et al. in this
-project's notes), "Learning from Suboptimal Data in Continuous Control via Auto-Regressive
-Soft Q-Network", ICML 2025. https://sites.google.com/view/ar-soft-q
+Reference: Jijia Liu, Feng Gao, Qingmin Liao, Chao Yu, Yu Wang, "Learning from Suboptimal
+Data in Continuous Control via Auto-Regressive Soft Q-Network", ICML 2025.
+https://sites.google.com/view/ar-soft-q
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """ARSQ policies: soft value and auto-regressive dimensional soft advantage networks.
 
-Reference: Qian et al., "Learning from Suboptimal Data in Continuous Control via
+Reference: Liu et al., "Learning from Suboptimal Data in Continuous Control via
 Auto-Regressive Soft Q-Network" (ARSQ, ICML 2025), sections 4.2-4.3, appendix B.1 and B.3.
 
 The two value networks (and the two advantage networks) are held as one two-member
@@ -208,6 +208,12 @@ class ARSQPolicy(C2FPolicy):
     :param dims_outer: position order with dimensions outer and levels inner (ablation)
     """
 
+    position_levels: th.Tensor
+    position_dims: th.Tensor
+    positions: th.Tensor
+    refined: th.Tensor
+    centroid_shift: th.Tensor
+
     def __init__(
         self,
         observation_space: spaces.Space,
@@ -256,6 +262,11 @@ class ARSQPolicy(C2FPolicy):
         self.register_buffer("positions", th.arange(self.n_positions), persistent=False)
         self.register_buffer("refined", self.c2f.refined_levels(dims_outer), persistent=False)
         self._order = list(zip(level_of.tolist(), dim_of.tolist(), strict=True))
+        # Centroid shift of a dimension when bin b is chosen at level l: (b - (B - 1) / 2) * 2 / B^(l + 1).
+        widths = self.c2f.widths()
+        self.register_buffer(
+            "centroid_shift", (th.arange(bins).float() - (bins - 1) / 2.0) * widths.view(-1, 1), persistent=False
+        )
 
         self.value_net = ValueEnsemble(self.features_dim, self.value_net_arch, activation_fn, layer_norm)
         self.advantage_net = AdvantageEnsemble(
@@ -330,24 +341,27 @@ class ARSQPolicy(C2FPolicy):
         n, f, dims = features.shape[0], net.features_dim, self.action_dim
         w_centroid = net.in_weight[:, f : f + dims]  # [E, D, H0]
         w_position = net.in_weight[:, f + dims :]  # [E, P, H0]
+        inv_alpha = 1.0 / self.alpha
         pre = net.features_part(features)  # all centroids start at 0
-        indices = th.empty(n, self.levels, dims, dtype=th.long, device=features.device)
-        half = (self.bins - 1) / 2.0
+        chosen_bins = []
         for p, (level, dim) in enumerate(self._order):
             hidden = net.body(pre + w_position[:, p : p + 1])
-            u = th.baddbmm(net.head_bias[:, p], hidden, net.head_weight[:, p])  # [E, N, B]
-            # log_softmax(u / alpha) = A / alpha: the min over the two networks, scaled by 1 / alpha.
-            scores = F.log_softmax(u / self.alpha, dim=-1).min(dim=0).values
+            # u / alpha in one call; log_softmax(u / alpha) = A / alpha, then the min over the two networks.
+            u = th.baddbmm(net.head_bias[:, p], hidden, net.head_weight[:, p], beta=inv_alpha, alpha=inv_alpha)
+            scores = F.log_softmax(u, dim=-1).min(dim=0).values  # [N, B]
             if not deterministic:
                 # Gumbel-max: one sample per row from softmax(min_i A_i / alpha).
                 scores = scores - th.empty_like(scores).exponential_().log()
             chosen = scores.argmax(dim=-1)
-            indices[:, level, dim] = chosen
+            chosen_bins.append(chosen)
             if p + 1 < self.n_positions:
-                # The chosen sub-interval's centroid moves by (chosen - (B - 1) / 2) times its width.
-                shift = (chosen - half).mul_(2.0 / self.bins ** (level + 1))
+                # Choosing a bin moves this dimension's centroid by a known shift: one column of the first layer.
+                shift = self.centroid_shift[level].index_select(0, chosen)
                 pre = th.addcmul(pre, shift.view(1, n, 1), w_centroid[:, dim : dim + 1])
-        return indices
+        order = th.stack(chosen_bins, dim=1)  # [N, P] in position order
+        if self.dims_outer:
+            return order.view(n, dims, self.levels).transpose(1, 2).contiguous()
+        return order.view(n, self.levels, dims)
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
         indices = self.act(self.extract(observation), target=self.act_with == "target", deterministic=deterministic)

@@ -106,10 +106,10 @@ class TransitionStore:
     @property
     def nbytes(self) -> int:
         """Bytes of all arrays once written (numpy commits the memory lazily)."""
-        obs = [*self.observations.values()] if isinstance(self.observations, dict) else [self.observations]
-        nxt = [*self.next_observations.values()] if isinstance(self.next_observations, dict) else [self.next_observations]
-        arrays = [*obs, *nxt, self.actions, self.rewards, self.terminations, self.ends, self.next_row, self.prev_row]
-        return sum(a.nbytes for a in arrays) + self.stamp.nbytes
+        arrays = [self.actions, self.rewards, self.terminations, self.ends, self.next_row, self.prev_row, self.stamp]
+        for obs in (self.observations, self.next_observations):
+            arrays += list(obs.values()) if isinstance(obs, dict) else [obs]
+        return sum(a.nbytes for a in arrays)
 
     def add(
         self,

@@ -32,12 +32,16 @@ class CoarseToFine:
         self.levels = levels
         self.bins = bins
         self.action_dim = action_dim
+        self._widths: dict[str, th.Tensor] = {}
 
     # --- widths -----------------------------------------------------------------------------
     def widths(self, device: th.device | str = "cpu") -> th.Tensor:
-        """Bin width at each level, shape ``[L]``: ``2 / B**(l + 1)``."""
-        exps = th.arange(1, self.levels + 1, device=device, dtype=th.float64)
-        return (2.0 / self.bins**exps).float()
+        """Bin width at each level, shape ``[L]``: ``2 / B**(l + 1)`` (cached per device: acting calls it often)."""
+        key = str(device)
+        if key not in self._widths:
+            exps = th.arange(1, self.levels + 1, device=device, dtype=th.float64)
+            self._widths[key] = (2.0 / self.bins**exps).float()
+        return self._widths[key]
 
     @property
     def finest_width(self) -> float:

@@ -64,12 +64,19 @@ class CQNCritic(nn.Module):
                 nn.init.zeros_(head.bias)
         self.register_buffer("level_one_hot", th.eye(levels), persistent=False)
 
-    def forward(self, features: th.Tensor, prev_centroids: th.Tensor, levels: th.Tensor | slice) -> th.Tensor:
+    def forward(
+        self,
+        features: th.Tensor,
+        prev_centroids: th.Tensor,
+        levels: th.Tensor | slice,
+        head: tuple[th.Tensor, th.Tensor] | None = None,
+    ) -> th.Tensor:
         """Logits for the levels ``levels`` of every row.
 
         :param features: ``[N, F]``
         :param prev_centroids: ``[N, K, D]`` centroids before each of the ``K`` levels
         :param levels: which ``K`` levels (index tensor or slice into ``0..L-1``)
+        :param head: :meth:`head_parameters`, when the caller reuses them over several calls
         :return: ``[N, K, D, B, atoms]``
         """
         n, k = prev_centroids.shape[:2]
@@ -77,14 +84,22 @@ class CQNCritic(nn.Module):
         x = th.cat([features.unsqueeze(1).expand(n, k, features.shape[1]), prev_centroids, one_hot], dim=-1)
         h = self.body(x)
         # .float(): under bf16 autocast the matmuls run in bf16, the distributions stay fp32.
-        return F.linear(h, *self.head_parameters()).float().view(n, k, self.action_dim, self.bins, self.num_atoms)
+        shape = (n, k, self.action_dim, self.bins, self.num_atoms)
+        if head is None and self.value is not None and n * k < h.shape[-1]:
+            # Few rows (acting): dueling on the small output is cheaper than folding the weights.
+            adv = self.advantage(h).float().view(shape)
+            value = self.value(h).float().view(n, k, self.action_dim, 1, self.num_atoms)
+            return value + adv - adv.mean(dim=3, keepdim=True)
+        weight, bias = head if head is not None else self.head_parameters()
+        return F.linear(h, weight, bias).float().view(shape)
 
     def head_parameters(self) -> tuple[th.Tensor, th.Tensor]:
         """Weight and bias of the dueling head folded into one linear map.
 
         ``V + A - mean_bins(A)`` is linear in the hidden features, so the value head and the
         centred advantage head combine into one matrix: one matmul and no elementwise passes
-        over the ``[N, K, D, B, atoms]`` output (same result, up to float rounding).
+        over the ``[N, K, D, B, atoms]`` output (same result, up to float rounding). Folding costs
+        one pass over the head's weights, so it pays off for batches, not for acting on one row.
         """
         if self.value is None:
             return self.advantage.weight, self.advantage.bias
@@ -194,9 +209,11 @@ class CQNPolicy(C2FPolicy):
         low = th.full((n, self.action_dim), -1.0, device=features.device)
         width = th.full_like(low, 2.0)
         chosen = []
+        # Fold the dueling head once for all levels when the batch is large enough for folding to pay.
+        head = critic.head_parameters() if n >= self.net_arch[-1] else None
         for level in range(self.levels):
             centroid = (low + width / 2.0).unsqueeze(1)
-            q = self.q_from_logits(critic(features, centroid, slice(level, level + 1)))[:, 0]  # [N, D, B]
+            q = self.q_from_logits(critic(features, centroid, slice(level, level + 1), head))[:, 0]  # [N, D, B]
             idx = pick_bins(q, random_ties)
             chosen.append(idx)
             low, width = refine(low, width, idx, self.bins)
