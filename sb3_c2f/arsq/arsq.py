@@ -13,7 +13,7 @@ import torch as th
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.torch_layers import FlattenExtractor
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.utils import polyak_update
 from torch import nn
 from torch.nn import functional as F
@@ -22,7 +22,6 @@ from sb3_c2f.arsq.policies import AdvantageEnsemble, ARSQPolicy, CnnPolicy, MlpP
 from sb3_c2f.common.buffers import DemoReplayBufferSamples
 from sb3_c2f.common.demos import DemoSource
 from sb3_c2f.common.losses import logsumexp_margin_loss, margin_loss
-from sb3_c2f.common.networks import augment_observations
 from sb3_c2f.common.off_policy import C2FOffPolicyAlgorithm
 
 SelfARSQ = TypeVar("SelfARSQ", bound="ARSQ")
@@ -189,6 +188,12 @@ class ARSQ(C2FOffPolicyAlgorithm):
             demo_buffer_size=demo_buffer_size,
             n_steps=n_steps,
             relabel_successes=relabel_successes,
+            rl_coef=rl_coef,
+            bc_coef=bc_coef,
+            bc_margin=bc_margin,
+            bc_loss=bc_loss,
+            augment_images=augment_images,
+            max_grad_norm=max_grad_norm,
             replay_buffer_class=replay_buffer_class,
             replay_buffer_kwargs=replay_buffer_kwargs,
             policy_kwargs=policy_kwargs,
@@ -198,12 +203,6 @@ class ARSQ(C2FOffPolicyAlgorithm):
             seed=seed,
             device=device,
         )
-        self.rl_coef = rl_coef
-        self.bc_coef = bc_coef
-        self.bc_margin = bc_margin
-        self.bc_loss = bc_loss
-        self.augment_images = augment_images
-        self.max_grad_norm = max_grad_norm
         if _init_setup_model:
             self._setup_model()
 
@@ -223,26 +222,10 @@ class ARSQ(C2FOffPolicyAlgorithm):
         self.advantage_net_target = self.policy.advantage_net_target
 
     # --- training -------------------------------------------------------------------------------
-    def train(self, gradient_steps: int, batch_size: int = 256) -> None:
-        self.policy.set_training_mode(True)
-        self._update_learning_rate(self.policy.optimizer)
-        stats: dict[str, list[th.Tensor]] = {}
-        for _ in range(gradient_steps):
-            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
-            for key, value in self._update(data).items():
-                stats.setdefault(key, []).append(value)
-        self._n_updates += gradient_steps
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        for key, values in stats.items():
-            self.logger.record(f"train/{key}", th.stack(values).mean().item())
-
     def _update(self, data: DemoReplayBufferSamples) -> dict[str, th.Tensor]:
         """One gradient step; returns detached statistics."""
         policy = self.policy
-        obs, next_obs = data.observations, data.next_observations
-        if self.augment_images and policy.image_keys:
-            obs = augment_observations(obs, policy.image_keys)
-            next_obs = augment_observations(next_obs, policy.image_keys)
+        obs, next_obs = self._augmented(data)
         features = policy.extract(obs)
         with th.no_grad():
             # Soft Bellman target (eq. 17): the smaller of the two EMA value targets at s'.
@@ -256,11 +239,7 @@ class ARSQ(C2FOffPolicyAlgorithm):
         bc_loss = self._bc_loss(adv, act_idx, data.is_demo)
         loss = self.rl_coef * rl_loss + self.bc_coef * bc_loss
 
-        policy.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        if self.max_grad_norm is not None:
-            th.nn.utils.clip_grad_norm_(policy.optimizer.param_groups[0]["params"], self.max_grad_norm)
-        policy.optimizer.step()
+        self._optimize(loss)
         polyak_update(
             [*self.value_net.parameters(), *self.advantage_net.parameters()],
             [*self.value_net_target.parameters(), *self.advantage_net_target.parameters()],
@@ -302,26 +281,6 @@ class ARSQ(C2FOffPolicyAlgorithm):
             "advantage_net_target",
         ]
 
-    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
-        return ["policy", "policy.optimizer"], []
-
-    def learn(
-        self: SelfARSQ,
-        total_timesteps: int,
-        callback: MaybeCallback = None,
-        log_interval: int = 4,
-        tb_log_name: str = "ARSQ",
-        reset_num_timesteps: bool = True,
-        progress_bar: bool = False,
-    ) -> SelfARSQ:
-        return super().learn(
-            total_timesteps=total_timesteps,
-            callback=callback,
-            log_interval=log_interval,
-            tb_log_name=tb_log_name,
-            reset_num_timesteps=reset_num_timesteps,
-            progress_bar=progress_bar,
-        )
 
 
 __all__ = ["ARSQ", "ARSQPolicy"]

@@ -10,6 +10,7 @@ from __future__ import annotations
 import io
 import pathlib
 import warnings
+from abc import abstractmethod
 from collections.abc import Iterable
 from typing import Any, TypeVar
 
@@ -26,8 +27,9 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import configure_logger
 from tqdm.auto import tqdm
 
-from sb3_c2f.common.buffers import DemoDictReplayBuffer, DemoReplayBuffer
+from sb3_c2f.common.buffers import DemoDictReplayBuffer, DemoReplayBuffer, DemoReplayBufferSamples
 from sb3_c2f.common.demos import DemoSource, check_actions, match_observations, resolve_demonstrations
+from sb3_c2f.common.networks import augment_observations
 from sb3_c2f.common.policies import C2FPolicy, check_policy_space
 from sb3_c2f.common.utils import atomic_write
 
@@ -58,6 +60,12 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
     :param demo_buffer_size: capacity of the demo store (default: ``buffer_size``)
     :param n_steps: n-step return length
     :param relabel_successes: copy successful online episodes into the demo store
+    :param rl_coef: weight of the RL loss
+    :param bc_coef: weight of the BC loss on demo rows
+    :param bc_margin: margin of the BC loss (each algorithm documents its sign convention)
+    :param bc_loss: kind of BC loss (each algorithm lists its choices)
+    :param augment_images: random shift of image observations in ``train()``
+    :param max_grad_norm: gradient clipping (None: off, as in the papers)
     """
 
     policy: C2FPolicy
@@ -80,6 +88,12 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         demo_buffer_size: int | None = None,
         n_steps: int = 1,
         relabel_successes: bool = True,
+        rl_coef: float = 0.1,
+        bc_coef: float = 1.0,
+        bc_margin: float = 0.01,
+        bc_loss: str = "margin",
+        augment_images: bool = True,
+        max_grad_norm: float | None = None,
         replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -124,6 +138,12 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         self.demo_batch_size = demo_batch_size
         self.demo_buffer_size = demo_buffer_size
         self.relabel_successes = relabel_successes
+        self.rl_coef = rl_coef
+        self.bc_coef = bc_coef
+        self.bc_margin = bc_margin
+        self.bc_loss = bc_loss
+        self.augment_images = augment_images
+        self.max_grad_norm = max_grad_norm
         self._policy_alias = policy if isinstance(policy, str) else None
 
     # --- set-up -------------------------------------------------------------------------------
@@ -219,6 +239,65 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
             self.replay_buffer.n_envs = self.n_envs
             self.replay_buffer.end_episodes()
         return super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+
+    # --- training -------------------------------------------------------------------------------
+    def train(self, gradient_steps: int, batch_size: int = 256) -> None:
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self.policy.optimizer)
+        stats: dict[str, list[th.Tensor]] = {}
+        for _ in range(gradient_steps):
+            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+            for key, value in self._update(data).items():
+                stats.setdefault(key, []).append(value)
+        self._n_updates += gradient_steps
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        # One .item() per statistic and call, not per update.
+        for key, values in stats.items():
+            self.logger.record(f"train/{key}", th.stack(values).mean().item())
+
+    @abstractmethod
+    def _update(self, data: DemoReplayBufferSamples) -> dict[str, th.Tensor]:
+        """One gradient step on a batch; returns detached scalar statistics for the logger."""
+
+    def _augmented(self, data: DemoReplayBufferSamples) -> tuple[Any, Any]:
+        """Observations and next observations, randomly shifted when they hold images (training only)."""
+        obs, next_obs = data.observations, data.next_observations
+        if self.augment_images and self.policy.image_keys:
+            obs = augment_observations(obs, self.policy.image_keys)
+            next_obs = augment_observations(next_obs, self.policy.image_keys)
+        return obs, next_obs
+
+    def _optimize(self, loss: th.Tensor) -> None:
+        """Backward pass and optimizer step, with optional gradient clipping."""
+        optimizer = self.policy.optimizer
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if self.max_grad_norm is not None:
+            th.nn.utils.clip_grad_norm_(optimizer.param_groups[0]["params"], self.max_grad_norm)
+        optimizer.step()
+
+    def learn(
+        self: SelfC2F,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str | None = None,
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfC2F:
+        """SB3's ``learn``; the tensorboard run is named after the algorithm unless ``tb_log_name`` is given."""
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name or type(self).__name__,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        # Every network lives in the policy; the optimizer is the policy's.
+        return ["policy", "policy.optimizer"], []
 
     # --- offline phase and analysis -------------------------------------------------------------
     def pretrain(

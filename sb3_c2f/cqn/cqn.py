@@ -11,7 +11,7 @@ from typing import Any, ClassVar, TypeVar
 import torch as th
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
@@ -19,7 +19,6 @@ from sb3_c2f.common.buffers import DemoReplayBufferSamples
 from sb3_c2f.common.demos import DemoSource
 from sb3_c2f.common.distributional import project
 from sb3_c2f.common.losses import fosd_loss, margin_loss
-from sb3_c2f.common.networks import augment_observations
 from sb3_c2f.common.off_policy import C2FOffPolicyAlgorithm
 from sb3_c2f.cqn.policies import CnnPolicy, CQNCritic, CQNPolicy, MlpPolicy, MultiInputPolicy, gather_bins
 
@@ -168,6 +167,12 @@ class CQN(C2FOffPolicyAlgorithm):
             demo_buffer_size=demo_buffer_size,
             n_steps=n_steps,
             relabel_successes=relabel_successes,
+            rl_coef=rl_coef,
+            bc_coef=bc_coef,
+            bc_margin=bc_margin,
+            bc_loss=bc_loss,
+            augment_images=augment_images,
+            max_grad_norm=max_grad_norm,
             replay_buffer_class=replay_buffer_class,
             replay_buffer_kwargs=replay_buffer_kwargs,
             policy_kwargs=policy_kwargs,
@@ -177,12 +182,6 @@ class CQN(C2FOffPolicyAlgorithm):
             seed=seed,
             device=device,
         )
-        self.rl_coef = rl_coef
-        self.bc_coef = bc_coef
-        self.bc_margin = bc_margin
-        self.bc_loss = bc_loss
-        self.augment_images = augment_images
-        self.max_grad_norm = max_grad_norm
         self.mixed_precision = mixed_precision
         if _init_setup_model:
             self._setup_model()
@@ -192,26 +191,10 @@ class CQN(C2FOffPolicyAlgorithm):
         self.critic_target = self.policy.critic_target
 
     # --- training -------------------------------------------------------------------------------
-    def train(self, gradient_steps: int, batch_size: int = 256) -> None:
-        self.policy.set_training_mode(True)
-        self._update_learning_rate(self.policy.optimizer)
-        stats: dict[str, list[th.Tensor]] = {}
-        for _ in range(gradient_steps):
-            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
-            for key, value in self._update(data).items():
-                stats.setdefault(key, []).append(value)
-        self._n_updates += gradient_steps
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        for key, values in stats.items():
-            self.logger.record(f"train/{key}", th.stack(values).mean().item())
-
     def _update(self, data: DemoReplayBufferSamples) -> dict[str, th.Tensor]:
         """One gradient step; returns detached statistics."""
         policy = self.policy
-        obs, next_obs = data.observations, data.next_observations
-        if self.augment_images and policy.image_keys:
-            obs = augment_observations(obs, policy.image_keys)
-            next_obs = augment_observations(next_obs, policy.image_keys)
+        obs, next_obs = self._augmented(data)
         act_idx = policy.c2f.encode(data.actions)
         with th.autocast(device_type=self.device.type, dtype=th.bfloat16, enabled=self.mixed_precision):
             features = policy.extract(obs)
@@ -246,11 +229,7 @@ class CQN(C2FOffPolicyAlgorithm):
         bc_loss = self._bc_loss(logits, act_idx, data.is_demo)
         loss = self.rl_coef * rl_loss + self.bc_coef * bc_loss
 
-        policy.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        if self.max_grad_norm is not None:
-            th.nn.utils.clip_grad_norm_(policy.optimizer.param_groups[0]["params"], self.max_grad_norm)
-        policy.optimizer.step()
+        self._optimize(loss)
         polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
         return {
             "loss": loss.detach(),
@@ -281,26 +260,6 @@ class CQN(C2FOffPolicyAlgorithm):
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "critic", "critic_target"]
 
-    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
-        return ["policy", "policy.optimizer"], []
-
-    def learn(
-        self: SelfCQN,
-        total_timesteps: int,
-        callback: MaybeCallback = None,
-        log_interval: int = 4,
-        tb_log_name: str = "CQN",
-        reset_num_timesteps: bool = True,
-        progress_bar: bool = False,
-    ) -> SelfCQN:
-        return super().learn(
-            total_timesteps=total_timesteps,
-            callback=callback,
-            log_interval=log_interval,
-            tb_log_name=tb_log_name,
-            reset_num_timesteps=reset_num_timesteps,
-            progress_bar=progress_bar,
-        )
 
 
 __all__ = ["CQN", "CQNPolicy"]
