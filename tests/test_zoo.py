@@ -1,27 +1,32 @@
 """rl-zoo3 integration: the zoo's CLI trains CQN from zoo_configs/ and writes its usual log layout."""
 
+import inspect
 import os
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
+import torch as th
 import yaml
+
+from sb3_c2f import ARSQ, CQN
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def test_zoo_configs_are_valid_yaml_with_known_keys():
-    import inspect
-
-    from sb3_c2f import CQN
-
-    params = set(inspect.signature(CQN.__init__).parameters)
+@pytest.mark.parametrize("algo", [CQN, ARSQ])
+def test_zoo_configs_are_valid_yaml_with_known_keys(algo):
+    params = set(inspect.signature(algo.__init__).parameters)
     zoo_keys = {"n_timesteps", "policy", "n_envs", "normalize", "frame_stack", "env_wrapper", "callback", "env_kwargs"}
-    config = yaml.safe_load((ROOT / "zoo_configs" / "cqn.yml").read_text())
+    config = yaml.safe_load((ROOT / "zoo_configs" / f"{algo.__name__.lower()}.yml").read_text())
     for env_id, hyperparams in config.items():
         unknown = set(hyperparams) - params - zoo_keys
-        assert not unknown, f"{env_id}: {unknown} are neither CQN arguments nor zoo keys"
+        assert not unknown, f"{env_id}: {unknown} are neither {algo.__name__} arguments nor zoo keys"
+        if "policy_kwargs" in hyperparams:
+            # The zoo evaluates this string with torch as th and torch.nn as nn in scope.
+            assert isinstance(eval(hyperparams["policy_kwargs"], {"th": th, "nn": th.nn}), dict)
 
 
 def test_zoo_train_writes_zoo_log_layout(tmp_path):
