@@ -9,6 +9,7 @@ Usage::
 
     python benchmarks/learning.py --task finereach --seeds 0 1 2
     python benchmarks/learning.py --task pendulum --seeds 0 1
+    python benchmarks/learning.py --task pendulum-random --seeds 0 1   # random-policy reference
 
 Results go to ``benchmarks/results/learning_<task>.json``.
 """
@@ -121,7 +122,7 @@ def run_pendulum(seed: int, args: argparse.Namespace) -> dict[str, Any]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--task", choices=["finereach", "pendulum"], required=True)
+    parser.add_argument("--task", choices=["finereach", "pendulum", "pendulum-random"], required=True)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--timesteps", type=int, default=None)
     parser.add_argument("--pretrain-steps", type=int, default=3000)
@@ -146,6 +147,21 @@ def main() -> None:
             }
             for levels in (3, 1)
         }
+    elif args.task == "pendulum-random":
+        # Reference point: the uniform random policy, evaluated like the trained agents.
+        args.eval_episodes = args.eval_episodes or 10
+        env = gym.make("Pendulum-v1")
+        returns = []
+        for seed in args.seeds:
+            env.action_space.seed(seed)
+            for i in range(args.eval_episodes):
+                env.reset(seed=seed * 1000 + i)
+                done, ret = False, 0.0
+                while not done:
+                    _, reward, terminated, truncated, _ = env.step(env.action_space.sample())
+                    ret, done = ret + float(reward), terminated or truncated
+                returns.append(ret)
+        summary = {"random_return_mean": float(np.mean(returns)), "random_return_std": float(np.std(returns))}
     else:
         args.timesteps = args.timesteps or 15000
         args.eval_episodes = args.eval_episodes or 10
