@@ -66,24 +66,18 @@ def main() -> None:
     for dim in args.dims:
         kwargs = {"dim": dim}
         demos = toy.fine_reach_demos(10, dim=dim)
-        cqn = CQN(
-            "MlpPolicy",
-            toy.FineReachEnv(**kwargs),
-            demonstrations=demos,
-            batch_size=256,
-            demo_batch_size=256,
-            policy_kwargs={"net_arch": [512, 512]},
-            seed=0,
-        )
-        cqn_bf16 = CQN(
-            "MlpPolicy",
-            toy.FineReachEnv(**kwargs),
-            demonstrations=demos,
-            batch_size=256,
-            demo_batch_size=256,
-            policy_kwargs={"net_arch": [512, 512]},
-            mixed_precision=True,
-            seed=0,
+        cqn, cqn_bf16 = (
+            CQN(
+                "MlpPolicy",
+                toy.FineReachEnv(**kwargs),
+                demonstrations=demos,
+                batch_size=256,
+                demo_batch_size=256,
+                policy_kwargs={"net_arch": [512, 512]},
+                mixed_precision=mixed,
+                seed=0,
+            )
+            for mixed in (False, True)
         )
         sac = SAC(
             "MlpPolicy", toy.FineReachEnv(**kwargs), batch_size=512, policy_kwargs={"net_arch": [512, 512]}, seed=0

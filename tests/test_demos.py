@@ -92,3 +92,17 @@ def test_demo_action_scaling_bounds_and_round_trip():
     np.testing.assert_allclose(wrapped.action(np.array([-1.0, -1.0, -1.0])), low)
     with pytest.raises(ValueError, match="bounded Box"):
         DemoActionScaling(gym.make("CartPole-v1"), low, high)
+
+
+def test_minari_round_trip(tmp_path, monkeypatch):
+    from c2f_envs.demos.__main__ import write_minari
+
+    episodes = toy.fine_reach_demos(3)
+    write_minari(tmp_path, "c2f/finereach-test-v0", "C2F/FineReach-v0", episodes, {})
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    loaded = resolve_demonstrations("minari:c2f/finereach-test-v0")
+    assert len(loaded) == 3
+    for a, b in zip(episodes, loaded, strict=True):
+        np.testing.assert_allclose(a["actions"], b["actions"])
+        np.testing.assert_allclose(a["observations"], b["observations"])
+        assert b["terminations"][-1]

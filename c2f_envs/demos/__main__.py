@@ -31,10 +31,23 @@ def write_minari(out: Path, dataset_id: str, env_id: str, episodes: list[Episode
     """Write ``episodes`` as the Minari dataset ``dataset_id`` under ``out`` (needs ``minari[hdf5]``)."""
     import gymnasium as gym
     import minari
+    from minari.data_collector import EpisodeBuffer
 
-    os.environ["MINARI_DATASETS_PATH"] = str(out)
+    os.environ["MINARI_DATASETS_PATH"] = str(out.resolve())  # minari joins relative paths twice
     env = gym.make(env_id, **make_kwargs)
-    buffer = [{k: v for k, v in ep.items() if k != "seed"} for ep in episodes]
+    buffer = [
+        EpisodeBuffer(
+            id=i,
+            seed=ep["seed"],
+            observations=ep["observations"],
+            actions=ep["actions"],
+            rewards=list(ep["rewards"]),
+            terminations=list(ep["terminations"]),
+            truncations=list(ep["truncations"]),
+            infos=ep.get("infos"),
+        )
+        for i, ep in enumerate(episodes)
+    ]
     try:
         minari.create_dataset_from_buffers(
             dataset_id=dataset_id,
