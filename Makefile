@@ -6,7 +6,7 @@ export MUJOCO_GL ?= egl
 
 .PHONY: setup run test test-all lint bench clean
 
-$(STAMP): setup.cfg pyproject.toml
+$(STAMP): setup.cfg pyproject.toml Makefile
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	# torch first: the pinned CPU build is on disk; any other version downloads several GB.

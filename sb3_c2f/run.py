@@ -2,7 +2,7 @@
 
 Usage::
 
-    python -m sb3_c2f.run                                   # C2F/FineReach-v0, about 5 minutes on 2 cores
+    python -m sb3_c2f.run                                   # C2F/FineReach-v0, about 3 minutes on 2 cores
     python -m sb3_c2f.run --env C2F/MW-drawer-open-v3 --demos 10 --timesteps 20000
     python -m sb3_c2f.run --save runs/cqn_finereach          # also saves the model
 

@@ -244,8 +244,11 @@ class CQN(C2FOffPolicyAlgorithm):
         n_demo = int(is_demo.sum())
         if self.bc_loss == "none" or n_demo == 0:
             return logits.new_zeros(())
-        # Only the demo rows need the distributions of every bin.
-        demo_logits, demo_idx = logits[is_demo], act_idx[is_demo]
+        # Only the demo rows need the distributions of every bin. The buffer puts them last: a slice
+        # back-propagates without the scatter that boolean indexing needs.
+        start = len(is_demo) - n_demo
+        rows = slice(start, None) if bool(is_demo[start:].all()) else is_demo
+        demo_logits, demo_idx = logits[rows], act_idx[rows]
         n_terms = n_demo * demo_idx.shape[1] * demo_idx.shape[2] * (self.policy.bins - 1)
         probs = F.softmax(demo_logits, dim=-1) if self.policy.distributional else None
         total = logits.new_zeros(())
