@@ -19,8 +19,8 @@ def make_support(v_min: float, v_max: float, num_atoms: int, device: th.device |
 
 
 def expectation(probs: th.Tensor, support: th.Tensor) -> th.Tensor:
-    """Mean of distributions ``[..., atoms]`` on ``support``."""
-    return (probs * support).sum(dim=-1)
+    """Mean of distributions ``[..., atoms]`` on ``support`` (one matrix-vector product, no temporary)."""
+    return probs @ support
 
 
 def project(

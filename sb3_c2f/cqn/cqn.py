@@ -17,7 +17,7 @@ from torch.nn import functional as F
 
 from sb3_c2f.common.buffers import DemoReplayBufferSamples
 from sb3_c2f.common.demos import DemoSource
-from sb3_c2f.common.distributional import project
+from sb3_c2f.common.distributional import expectation, project
 from sb3_c2f.common.losses import fosd_loss, margin_loss
 from sb3_c2f.common.off_policy import C2FOffPolicyAlgorithm
 from sb3_c2f.cqn.policies import CnnPolicy, CQNCritic, CQNPolicy, MlpPolicy, MultiInputPolicy, gather_bins
@@ -222,7 +222,7 @@ class CQN(C2FOffPolicyAlgorithm):
         if policy.distributional:
             log_probs = F.log_softmax(taken, dim=-1)
             rl_loss = -(target * log_probs).sum(-1).mean()
-            q_taken = (log_probs.exp() * policy.support).sum(-1)
+            q_taken = expectation(log_probs.exp(), policy.support)
         else:
             rl_loss = F.mse_loss(taken.squeeze(-1), target)
             q_taken = taken.squeeze(-1)
@@ -253,7 +253,7 @@ class CQN(C2FOffPolicyAlgorithm):
         probs = F.softmax(demo_logits, dim=-1) if self.policy.distributional else None
         total = logits.new_zeros(())
         if "margin" in self.bc_loss:
-            q_bins = self.policy.q_from_logits(demo_logits) if probs is None else (probs * self.policy.support).sum(-1)
+            q_bins = demo_logits.squeeze(-1) if probs is None else expectation(probs, self.policy.support)
             total = total + margin_loss(q_bins, demo_idx, self.bc_margin).sum() / n_terms
         if "fosd" in self.bc_loss:
             assert probs is not None

@@ -226,7 +226,9 @@ class CQNPolicy(C2FPolicy):
         return q[:, -1].mean(dim=-1)
 
     # --- acting -------------------------------------------------------------------------------
+    @th.inference_mode()
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+        # inference_mode (stricter than SB3's no_grad): no version counters, less per-op overhead.
         features = self.extract(observation)
         indices = self.zoom_in(features, target=self.act_with == "target", random_ties=not deterministic)
         actions = self.c2f.decode(indices)
