@@ -367,9 +367,6 @@ class ARSQPolicy(C2FPolicy):
         indices = self.act(self.extract(observation), target=self.act_with == "target", deterministic=deterministic)
         return self.c2f.decode(indices)
 
-    def forward(self, obs: PyTorchObs, deterministic: bool = False) -> th.Tensor:
-        return self._predict(obs, deterministic=deterministic)
-
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         data.update(

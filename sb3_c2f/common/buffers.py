@@ -360,8 +360,6 @@ class DemoReplayBuffer(ReplayBuffer):
         k_online = batch_size
         if n_online == 0:
             k_online, k_demo = 0, k_demo + batch_size
-        elif n_demo == 0:
-            k_online = batch_size
         online_rows = np.random.randint(0, n_online, size=k_online) if k_online else np.zeros(0, dtype=np.int64)
         demo_rows = np.random.randint(0, n_demo, size=k_demo) if k_demo else np.zeros(0, dtype=np.int64)
         parts = [self._gather(self.online, online_rows), self._gather(self.demos, demo_rows)]
@@ -370,9 +368,9 @@ class DemoReplayBuffer(ReplayBuffer):
         actions, dones, rewards, discounts = (np.concatenate([p[i] for p in parts]) for i in (1, 3, 4, 5))
         is_demo = np.concatenate([np.zeros(k_online, dtype=bool), np.ones(k_demo, dtype=bool)])
         return DemoReplayBufferSamples(
-            observations=self._obs_to_torch(self._normalize_any(obs, env)),
+            observations=self._obs_to_torch(self._normalize_obs(obs, env)),  # type: ignore[arg-type]
             actions=self.to_torch(actions),
-            next_observations=self._obs_to_torch(self._normalize_any(next_obs, env)),
+            next_observations=self._obs_to_torch(self._normalize_obs(next_obs, env)),  # type: ignore[arg-type]
             dones=self.to_torch(dones.astype(np.float32)).reshape(-1, 1),
             rewards=self.to_torch(self._normalize_reward(rewards.reshape(-1, 1), env)),
             discounts=self.to_torch(discounts.astype(np.float32)).reshape(-1, 1),
@@ -389,9 +387,6 @@ class DemoReplayBuffer(ReplayBuffer):
             returns,
             self.gamma ** steps.astype(np.float64),
         )
-
-    def _normalize_any(self, obs: NumpyObs, env: VecNormalize | None) -> NumpyObs:
-        return self._normalize_obs(obs, env)  # type: ignore[arg-type]
 
     def _obs_to_torch(self, obs: NumpyObs) -> TensorObs:
         if isinstance(obs, dict):

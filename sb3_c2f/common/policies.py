@@ -90,6 +90,9 @@ class C2FPolicy(BasePolicy):
         flat = th.as_tensor(np.asarray(scaled_actions, dtype=np.float32)).reshape(-1, self.action_dim)
         return self.c2f.quantize(flat).numpy().reshape(np.shape(scaled_actions))
 
+    def forward(self, obs: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+        return self._predict(obs, deterministic=deterministic)
+
     @abstractmethod
     def q_value(self, obs: PyTorchObs, actions: th.Tensor) -> th.Tensor:
         """One Q estimate per row for actions in ``[-1, 1]``; defined by each algorithm."""

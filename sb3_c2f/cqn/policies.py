@@ -237,9 +237,6 @@ class CQNPolicy(C2FPolicy):
             actions = self.c2f.quantize(noisy)
         return actions
 
-    def forward(self, obs: PyTorchObs, deterministic: bool = False) -> th.Tensor:
-        return self._predict(obs, deterministic=deterministic)
-
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         data.update(
