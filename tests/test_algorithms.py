@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import shutil
+
 import numpy as np
 import pytest
 import torch as th
@@ -131,6 +133,52 @@ def test_deterministic_with_seed(algo):
     a2, r2 = run()
     np.testing.assert_array_equal(a1, a2)
     np.testing.assert_array_equal(r1, r2)
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_mixed_precision_update_matches_fp32(algo):
+    demos = toy.fine_reach_demos(3)
+    models = [
+        algo("MlpPolicy", "C2F/FineReach-v0", demonstrations=demos, mixed_precision=mixed, seed=0, **tiny())
+        for mixed in (False, True)
+    ]
+    data = models[0].replay_buffer.sample(8, env=None)
+    stats = [model._update(data) for model in models]
+    for key in ("loss", "critic_loss", "q_mean"):
+        assert stats[1][key].dtype == th.float32
+        th.testing.assert_close(stats[1][key], stats[0][key], rtol=0.05, atol=1e-3)
+    for p32, p16 in zip(models[0].policy.parameters(), models[1].policy.parameters(), strict=True):
+        assert p16.dtype == th.float32
+        th.testing.assert_close(p16, p32, rtol=0, atol=1e-3)
+
+
+HAS_CXX = any(shutil.which(c) for c in ("g++", "clang++", "c++"))
+
+
+@pytest.mark.skipif(not HAS_CXX, reason="torch.compile needs a C++ compiler")
+@pytest.mark.parametrize("algo", ALGOS)
+def test_compiled_acting_matches_eager(algo, tmp_path):
+    model = algo("MlpPolicy", "C2F/FineReach-v0", **tiny(policy_kwargs={"net_arch": [16], "compile_acting": True}))
+    with th.no_grad():  # away from the all-bins-tie of zero-initialised heads
+        for p in model.policy.parameters():
+            p.add_(0.3 * th.randn_like(p))
+    model.learn(30)  # collects data through the compiled path
+    obs = np.stack([model.observation_space.sample() for _ in range(4)])
+    compiled = model.predict(obs, deterministic=True)[0]
+    model.policy.compile_acting = False
+    np.testing.assert_allclose(compiled, model.predict(obs, deterministic=True)[0], atol=1e-6)
+    model.save(tmp_path / "model")
+    loaded = algo.load(tmp_path / "model")
+    assert loaded.policy.compile_acting
+    np.testing.assert_allclose(loaded.predict(obs, deterministic=True)[0], compiled, atol=1e-6)
+
+
+def test_compile_acting_without_compiler_is_a_clear_error(monkeypatch):
+    monkeypatch.delenv("CXX", raising=False)
+    monkeypatch.setattr("shutil.which", lambda name: None)
+    model = CQN("MlpPolicy", "C2F/FineReach-v0", **tiny(policy_kwargs={"net_arch": [16], "compile_acting": True}))
+    with pytest.raises(RuntimeError, match="C\\+\\+ compiler"):
+        model.predict(model.observation_space.sample())
 
 
 @pytest.mark.parametrize("algo", ALGOS)

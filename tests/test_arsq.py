@@ -13,7 +13,7 @@ from torch import nn
 
 import c2f_envs.toy as toy
 from sb3_c2f import ARSQ
-from sb3_c2f.arsq.policies import ARSQPolicy
+from sb3_c2f.arsq.policies import AdvantageEnsemble, ARSQPolicy, ValueEnsemble
 from sb3_c2f.common.buffers import DemoReplayBufferSamples
 
 
@@ -126,6 +126,46 @@ def test_deterministic_acting_is_argmax_of_teacher_forced_advantages(dims_outer,
         idx = policy.act(features, target=target, deterministic=True)
         adv = policy.advantages(features, idx, target=target).min(0).values  # [P, N, B]
     assert th.equal(adv.argmax(-1), policy.position_bins(idx))
+
+
+@pytest.mark.parametrize("dims_outer", [False, True])
+def test_lookahead_acting_is_the_same_function(dims_outer):
+    """Evaluating positions ahead changes the speed only: same argmax, same samples for the same seed."""
+    model = make_model(levels=2, bins=3, dim=3, alpha=0.05, dims_outer=dims_outer)
+    policy = model.policy
+    features = policy.extract(obs_batch(model, 64))
+    actions = {}
+    with th.no_grad():
+        for lookahead in (0, 1, 2, 5):
+            policy.lookahead = lookahead
+            th.manual_seed(3)
+            actions[lookahead] = (policy.act(features, deterministic=True), policy.act(features, deterministic=False))
+    for lookahead in (1, 2, 5):
+        assert th.equal(actions[lookahead][0], actions[0][0])
+        assert th.equal(actions[lookahead][1], actions[0][1])
+    assert not th.equal(actions[0][1], actions[0][0])  # sampling is not the argmax everywhere
+    with pytest.raises(ValueError, match="lookahead"):
+        ARSQ("MlpPolicy", toy.FineReachEnv(dim=2), **{**TINY, "policy_kwargs": {"lookahead": -1}})
+
+
+@pytest.mark.parametrize(("activation", "layer_norm"), [(nn.SiLU, True), (nn.Tanh, False)])
+def test_batched_and_per_member_paths_are_the_same_function(activation, layer_norm):
+    """Acting uses the batched ensemble path, training the per-member one: they must agree."""
+    th.manual_seed(0)
+    net = AdvantageEnsemble(5, 2, 4, 3, [8, 16, 8], activation, layer_norm)
+    values = ValueEnsemble(5, [8, 8], activation, layer_norm)
+    with th.no_grad():
+        for p in (*net.parameters(), *values.parameters()):
+            p.add_(0.3 * th.randn_like(p))
+        features, centroids, positions = th.randn(6, 5), th.rand(3, 6, 2), th.tensor([0, 2, 3])
+        u = net(net.features_part(features), centroids, positions)  # per member
+        pre = net.features_part(features).unsqueeze(1) + (centroids @ net.in_weight[:, 5:7].unsqueeze(1))
+        pre = pre + net.in_weight[:, 7:].index_select(1, positions).unsqueeze(2)
+        hidden = net.body(pre.flatten(1, 2)).view(2, 3, 6, 8)
+        batched = hidden @ net.head_weight.index_select(1, positions) + net.head_bias.index_select(1, positions)
+        th.testing.assert_close(u, batched)
+        v_batched = (values.body(features @ values.in_weight) @ values.head_weight).squeeze(-1) + values.head_bias
+        th.testing.assert_close(values(features), v_batched)
 
 
 def test_position_order_follows_dims_outer_switch():

@@ -74,6 +74,11 @@ class ARSQ(C2FOffPolicyAlgorithm):
     :param demo_buffer_size: demo store rows (default: ``buffer_size``)
     :param relabel_successes: copy successful online episodes into the demo store
     :param max_grad_norm: gradient clipping (None: off)
+    :param mixed_precision: run the update's matrix products under bf16 autocast; the head
+        outputs are cast to fp32 before the ``alpha``-normalisation and the losses, acting stays
+        fp32. Several times faster on GPUs and on CPUs with AVX512-BF16/AMX, slow on CPUs without
+        them. bf16 keeps about three significant digits of ``u``, and ``u / alpha`` magnifies
+        that rounding by ``1 / alpha`` (1000 at the default): a speed switch, off by default
     :param replay_buffer_class: replay buffer class (default: the demo-augmented buffer)
     :param replay_buffer_kwargs: its keyword arguments
     :param policy_kwargs: policy keyword arguments (``net_arch``, ``activation_fn``,
@@ -151,6 +156,7 @@ class ARSQ(C2FOffPolicyAlgorithm):
         demo_buffer_size: int | None = None,
         relabel_successes: bool = True,
         max_grad_norm: float | None = None,
+        mixed_precision: bool = False,
         replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -194,6 +200,7 @@ class ARSQ(C2FOffPolicyAlgorithm):
             bc_loss=bc_loss,
             augment_images=augment_images,
             max_grad_norm=max_grad_norm,
+            mixed_precision=mixed_precision,
             replay_buffer_class=replay_buffer_class,
             replay_buffer_kwargs=replay_buffer_kwargs,
             policy_kwargs=policy_kwargs,
@@ -226,15 +233,16 @@ class ARSQ(C2FOffPolicyAlgorithm):
         """One gradient step; returns detached statistics."""
         policy = self.policy
         obs, next_obs = self._augmented(data)
-        features = policy.extract(obs)
-        with th.no_grad():
-            # Soft Bellman target (eq. 17): the smaller of the two EMA value targets at s'.
-            next_value = policy.values(policy.extract(next_obs), target=True).min(dim=0).values
-            target = data.rewards.view(-1) + (data.discounts * (1.0 - data.dones)).view(-1) * next_value
-
         act_idx = policy.c2f.encode(data.actions)
-        adv = policy.advantages(features, act_idx)  # [E, P, N, B], teacher-forced
-        q = policy.values(features) + policy.taken_advantages(adv, act_idx).sum(dim=1)  # [E, N]
+        with self._autocast():
+            features = policy.extract(obs)
+            with th.no_grad():
+                # Soft Bellman target (eq. 17): the smaller of the two EMA value targets at s'.
+                next_value = policy.values(policy.extract(next_obs), target=True).min(dim=0).values
+            adv = policy.advantages(features, act_idx)  # [E, P, N, B], teacher-forced, fp32
+            value = policy.values(features)
+        target = data.rewards.view(-1) + (data.discounts * (1.0 - data.dones)).view(-1) * next_value
+        q = value + policy.taken_advantages(adv, act_idx).sum(dim=1)  # [E, N]
         rl_loss = 0.5 * (q - target.unsqueeze(0)).pow(2).mean(dim=1).sum()
         bc_loss = self._bc_loss(adv, act_idx, data.is_demo)
         loss = self.rl_coef * rl_loss + self.bc_coef * bc_loss
@@ -280,7 +288,6 @@ class ARSQ(C2FOffPolicyAlgorithm):
             "advantage_net",
             "advantage_net_target",
         ]
-
 
 
 __all__ = ["ARSQ", "ARSQPolicy"]

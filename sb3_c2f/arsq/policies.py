@@ -32,41 +32,24 @@ def _orthogonal_(weight: th.Tensor) -> None:
         member.copy_(tmp.t())
 
 
-class EnsembleLinear(nn.Module):
-    """``E`` independent linear layers applied with one batched matmul: ``[E, R, in] -> [E, R, out]``."""
-
-    def __init__(self, n_members: int, in_features: int, out_features: int, bias: bool = True) -> None:
-        super().__init__()
-        self.weight = nn.Parameter(th.empty(n_members, in_features, out_features))
-        self.bias = nn.Parameter(th.zeros(n_members, 1, out_features)) if bias else None
-        _orthogonal_(self.weight)
-
-    def forward(self, x: th.Tensor) -> th.Tensor:
-        if self.bias is None:
-            return th.bmm(x, self.weight)
-        return th.baddbmm(self.bias, x, self.weight)
-
-
-class EnsembleLayerNorm(nn.Module):
-    """Layer norm over the last axis with a per-member affine transform."""
-
-    def __init__(self, n_members: int, width: int) -> None:
-        super().__init__()
-        self.width = width
-        self.weight = nn.Parameter(th.ones(n_members, 1, width))
-        self.bias = nn.Parameter(th.zeros(n_members, 1, width))
-
-    def forward(self, x: th.Tensor) -> th.Tensor:
-        return th.addcmul(self.bias, F.layer_norm(x, (self.width,)), self.weight)
+def _at_least_fp32(x: th.Tensor) -> th.Tensor:
+    """``x`` in fp32 when it came out of a bf16 (autocast) product; fp64 stays fp64."""
+    return x.to(th.promote_types(x.dtype, th.float32))
 
 
 class _EnsembleMLP(nn.Module):
-    """Shared layout of the value and advantage ensembles.
+    """Shared layout of the value and advantage ensembles: ``E`` MLPs with separate weights.
 
-    The first linear layer is kept as one weight ``[E, in, H]`` over the concatenated input
-    so that callers can apply it to parts of the input separately (features once per
-    observation, the rest per position); every hidden layer is ``(Linear -> [LayerNorm] ->
-    activation)``. Linears are bias-free when a layer norm follows (it has its own shift).
+    Every layer's weight is stored as ``[E, in, out]``. The first linear layer is kept as one
+    weight over the concatenated input so that callers can apply it to parts of the input
+    separately (features once per observation, the rest per position); every hidden layer is
+    ``(Linear -> [LayerNorm] -> activation)``. Linears are bias-free when a layer norm follows
+    (it has its own shift).
+
+    Two evaluation paths compute the same function: :meth:`body` runs all members at once with
+    batched matmuls (few rows: acting, where kernel launches dominate), :meth:`member_body`
+    runs one member (many rows: training, where the fused layer norm with its affine transform
+    saves whole passes over the activations).
     """
 
     def __init__(
@@ -80,26 +63,57 @@ class _EnsembleMLP(nn.Module):
         super().__init__()
         if not net_arch:
             raise ValueError("net_arch needs at least one hidden layer")
-        self.n_members = n_members
+        self.n_members, self.widths, self.layer_norm = n_members, list(net_arch), layer_norm
         self.in_weight = nn.Parameter(th.empty(n_members, input_dim, net_arch[0]))
-        _orthogonal_(self.in_weight)
-        self.in_bias = None if layer_norm else nn.Parameter(th.zeros(n_members, 1, net_arch[0]))
-        self.in_norm: nn.Module = EnsembleLayerNorm(n_members, net_arch[0]) if layer_norm else nn.Identity()
+        # Weights of the hidden layers after the first; biases only without layer norm.
+        pairs = zip(net_arch[:-1], net_arch[1:], strict=True)
+        self.weights = nn.ParameterList(nn.Parameter(th.empty(n_members, last, width)) for last, width in pairs)
+        for weight in (self.in_weight, *self.weights):
+            _orthogonal_(weight)
+        self.biases = nn.ParameterList(
+            [] if layer_norm else [nn.Parameter(th.zeros(n_members, 1, width)) for width in net_arch]
+        )
+        self.norm_weights = nn.ParameterList(
+            [nn.Parameter(th.ones(n_members, 1, width)) for width in net_arch] if layer_norm else []
+        )
+        self.norm_biases = nn.ParameterList(
+            [nn.Parameter(th.zeros(n_members, 1, width)) for width in net_arch] if layer_norm else []
+        )
         self.activation = activation_fn()
-        layers: list[nn.Module] = []
-        for last, width in zip(net_arch[:-1], net_arch[1:], strict=True):
-            layers.append(EnsembleLinear(n_members, last, width, bias=not layer_norm))
-            if layer_norm:
-                layers.append(EnsembleLayerNorm(n_members, width))
-            layers.append(activation_fn())
-        self.hidden = nn.Sequential(*layers)
         self.hidden_dim = net_arch[-1]
 
+    def _layer_in(self, x: th.Tensor, i: int) -> th.Tensor:
+        """Pre-activation of layer ``i > 0`` for all members: ``[E, R, in] -> [E, R, out]``."""
+        if self.layer_norm:
+            return th.bmm(x, self.weights[i - 1])
+        return th.baddbmm(self.biases[i], x, self.weights[i - 1])
+
     def body(self, pre: th.Tensor) -> th.Tensor:
-        """From the first layer's pre-activation ``[E, R, H0]`` to the last hidden layer ``[E, R, H]``."""
-        if self.in_bias is not None:
-            pre = pre + self.in_bias
-        return self.hidden(self.activation(self.in_norm(pre)))
+        """All members: first layer's pre-activation ``[E, R, H0]`` -> last hidden layer ``[E, R, H]``."""
+        x = pre
+        for i, width in enumerate(self.widths):
+            if i > 0:
+                x = self._layer_in(x, i)
+            if self.layer_norm:
+                x = th.addcmul(self.norm_biases[i], F.layer_norm(x, (width,)), self.norm_weights[i])
+            elif i == 0:
+                x = x + self.biases[0]
+            x = self.activation(x)
+        return x
+
+    def member_body(self, pre: th.Tensor, member: int) -> th.Tensor:
+        """One member, same function as :meth:`body`: ``[R, H0]`` -> ``[R, H]``."""
+        x = pre
+        for i, width in enumerate(self.widths):
+            if i > 0:
+                weight = self.weights[i - 1][member]
+                x = x @ weight if self.layer_norm else th.addmm(self.biases[i][member, 0], x, weight)
+            if self.layer_norm:
+                x = F.layer_norm(x, (width,), self.norm_weights[i][member, 0], self.norm_biases[i][member, 0])
+            elif i == 0:
+                x = x + self.biases[0][member, 0]
+            x = self.activation(x)
+        return x
 
 
 class ValueEnsemble(_EnsembleMLP):
@@ -114,12 +128,15 @@ class ValueEnsemble(_EnsembleMLP):
         n_members: int = 2,
     ) -> None:
         super().__init__(n_members, features_dim, net_arch, activation_fn, layer_norm)
-        self.head = EnsembleLinear(n_members, net_arch[-1], 1)
-        nn.init.zeros_(self.head.weight)
+        self.head_weight = nn.Parameter(th.zeros(n_members, self.hidden_dim, 1))
+        self.head_bias = nn.Parameter(th.zeros(n_members, 1))
 
     def forward(self, features: th.Tensor) -> th.Tensor:
-        pre = th.matmul(features, self.in_weight)  # [N, F] @ [E, F, H] -> [E, N, H]
-        return self.head(self.body(pre)).squeeze(-1)
+        values = [
+            th.addmm(self.head_bias[e], self.member_body(features @ self.in_weight[e], e), self.head_weight[e])
+            for e in range(self.n_members)
+        ]
+        return th.cat(values, dim=1).t()
 
 
 class AdvantageEnsemble(_EnsembleMLP):
@@ -170,17 +187,20 @@ class AdvantageEnsemble(_EnsembleMLP):
         :param positions: ``[K]`` long, which positions
         :return: ``[E, K, N, B]``
         """
-        e, n, h0 = features_part.shape
-        k = centroids.shape[0]
-        f, d = self.features_dim, self.action_dim
-        centroids = centroids.to(features_part.dtype).reshape(1, k * n, d)
-        pre = th.matmul(centroids, self.in_weight[:, f : f + d]).view(e, k, n, h0)
+        k, n, d = centroids.shape
+        f, h0 = self.features_dim, features_part.shape[-1]
+        centroids = centroids.to(features_part.dtype).reshape(k * n, d)
         pos_bias = self.in_weight[:, f + d :].index_select(1, positions).unsqueeze(2)  # [E, K, 1, H0]
-        pre = pre + features_part.unsqueeze(1) + pos_bias
-        hidden = self.body(pre.view(e, k * n, h0)).view(e, k, n, self.hidden_dim)
-        # All position heads in one batched matmul: [E, K, N, H] @ [E, K, H, B].
-        heads = self.head_weight.index_select(1, positions)
-        return th.matmul(hidden, heads) + self.head_bias.index_select(1, positions)
+        heads = self.head_weight.index_select(1, positions)  # [E, K, H, B]
+        head_bias = self.head_bias.index_select(1, positions)  # [E, K, 1, B]
+        # One member at a time: with K * N rows the fused per-member layer norm beats the batched path.
+        out = []
+        for e in range(self.n_members):
+            pre = (centroids @ self.in_weight[e, f : f + d]).view(k, n, h0)
+            pre = pre.add_(features_part[e]).add_(pos_bias[e])  # in place: add needs no saved inputs
+            hidden = self.member_body(pre.view(k * n, h0), e).view(k, n, self.hidden_dim)
+            out.append(th.baddbmm(head_bias[e], hidden, heads[e]))  # all position heads: [K, N, H] @ [K, H, B]
+        return th.stack(out)
 
 
 class ARSQPolicy(C2FPolicy):
@@ -206,6 +226,13 @@ class ARSQPolicy(C2FPolicy):
     :param layer_norm: LayerNorm after each hidden linear (paper: on RLBench, off on D4RL)
     :param act_with: ``"target"`` (paper, RLBench) or ``"online"`` (D4RL) advantage networks for acting
     :param dims_outer: position order with dimensions outer and levels inner (ablation)
+    :param lookahead: positions evaluated ahead in each acting step (speed only, the same
+        distribution): a step evaluates position ``p`` and, for every combination of bins at
+        ``p .. p + j - 1``, position ``p + j`` (``1 + B + ... + B^lookahead`` rows per observation)
+        in one backbone call, then walks the tree. With one observation a call costs about the
+        same for a few rows as for one, so 1 halves the sequential steps (``benchmarks/arsq_cost.py``
+        compares it with 0, the plain position-by-position loop); larger values grow the rows as
+        ``B^k`` and were slower than 1 on this project's CPU during development.
     """
 
     position_levels: th.Tensor
@@ -228,11 +255,13 @@ class ARSQPolicy(C2FPolicy):
         layer_norm: bool = True,
         act_with: str = "target",
         dims_outer: bool = False,
+        lookahead: int = 1,
         features_extractor_class: type[C2FFeaturesExtractor] = C2FFeaturesExtractor,
         features_extractor_kwargs: dict[str, Any] | None = None,
         normalize_images: bool = True,
         optimizer_class: type[th.optim.Optimizer] = th.optim.AdamW,
         optimizer_kwargs: dict[str, Any] | None = None,
+        compile_acting: bool = False,
     ) -> None:
         super().__init__(
             observation_space,
@@ -245,6 +274,7 @@ class ARSQPolicy(C2FPolicy):
             normalize_images=normalize_images,
             optimizer_class=optimizer_class,
             optimizer_kwargs=optimizer_kwargs,
+            compile_acting=compile_acting,
         )
         if act_with not in ("target", "online"):
             raise ValueError(f"act_with must be 'target' or 'online', got {act_with!r}")
@@ -254,7 +284,9 @@ class ARSQPolicy(C2FPolicy):
         self.net_arch = list(net_arch) if net_arch is not None else [512, 512, 512]
         self.value_net_arch = list(value_net_arch) if value_net_arch is not None else list(self.net_arch)
         self.activation_fn, self.layer_norm = activation_fn, layer_norm
-        self.act_with, self.dims_outer = act_with, dims_outer
+        if lookahead < 0:
+            raise ValueError(f"lookahead must be >= 0, got {lookahead}")
+        self.act_with, self.dims_outer, self.lookahead = act_with, dims_outer, lookahead
         self.n_positions = levels * self.action_dim
         level_of, dim_of = self.c2f.position_order(dims_outer)
         self.register_buffer("position_levels", level_of, persistent=False)
@@ -279,7 +311,8 @@ class ARSQPolicy(C2FPolicy):
 
     # --- values -------------------------------------------------------------------------------
     def normalize(self, u: th.Tensor) -> th.Tensor:
-        """Dimensional soft advantage (eq. 16): ``u - alpha * logsumexp(u / alpha)`` over bins."""
+        """Dimensional soft advantage (eq. 16): ``u - alpha * logsumexp(u / alpha)`` over bins, in fp32."""
+        u = _at_least_fp32(u)  # under bf16 autocast u comes out of a bf16 matmul
         return u - self.alpha * th.logsumexp(u / self.alpha, dim=-1, keepdim=True)
 
     def position_bins(self, indices: th.Tensor) -> th.Tensor:
@@ -296,8 +329,8 @@ class ARSQPolicy(C2FPolicy):
         return self.normalize(net(net.features_part(features), centroids, self.positions))
 
     def values(self, features: th.Tensor, target: bool = False) -> th.Tensor:
-        """Soft values ``[E, N]``."""
-        return (self.value_net_target if target else self.value_net)(features)
+        """Soft values ``[E, N]`` (fp32)."""
+        return _at_least_fp32((self.value_net_target if target else self.value_net)(features))
 
     def taken_advantages(self, advantages: th.Tensor, indices: th.Tensor) -> th.Tensor:
         """Advantage of the taken bin at each position: ``[E, P, N, B]`` -> ``[E, P, N]``."""
@@ -332,38 +365,61 @@ class ARSQPolicy(C2FPolicy):
 
         The same function as :meth:`advantages` evaluated one position at a time, written
         for latency: the first layer's pre-activation is kept and updated in place of the
-        input (choosing a bin moves one centroid, i.e. adds one column of the first weight),
-        so each position costs the backbone above the first layer and one head.
+        input (choosing a bin moves one centroid, i.e. adds a known multiple of one column of
+        the first weight), and each step resolves ``1 + lookahead`` positions with one
+        backbone call over the candidate prefixes (see ``lookahead``).
 
         :return: bin indices ``[N, L, D]``
         """
         net = self.advantage_net_target if target else self.advantage_net
-        n, f, dims = features.shape[0], net.features_dim, self.action_dim
+        n, f, dims, bins = features.shape[0], net.features_dim, self.action_dim, self.bins
         w_centroid = net.in_weight[:, f : f + dims]  # [E, D, H0]
         w_position = net.in_weight[:, f + dims :]  # [E, P, H0]
+        e, h0 = w_centroid.shape[0], w_centroid.shape[-1]
         inv_alpha = 1.0 / self.alpha
-        pre = net.features_part(features)  # all centroids start at 0
-        chosen_bins = []
-        for p, (level, dim) in enumerate(self._order):
-            hidden = net.body(pre + w_position[:, p : p + 1])
-            # u / alpha in one call; log_softmax(u / alpha) = A / alpha, then the min over the two networks.
-            u = th.baddbmm(net.head_bias[:, p], hidden, net.head_weight[:, p], beta=inv_alpha, alpha=inv_alpha)
-            scores = F.log_softmax(u, dim=-1).min(dim=0).values  # [N, B]
-            if not deterministic:
-                # Gumbel-max: one sample per row from softmax(min_i A_i / alpha).
-                scores = scores - th.empty_like(scores).exponential_().log()
-            chosen = scores.argmax(dim=-1)
-            chosen_bins.append(chosen)
-            if p + 1 < self.n_positions:
-                # Choosing a bin moves this dimension's centroid by a known shift: one column of the first layer.
-                shift = self.centroid_shift[level].index_select(0, chosen)
-                pre = th.addcmul(pre, shift.view(1, n, 1), w_centroid[:, dim : dim + 1])
+        pre = net.features_part(features)  # [E, N, H0]; all centroids start at 0
+        # Gumbel-max: -log(Exp(1)) noise per position gives one sample per row from softmax(min_i A_i / alpha).
+        noise = None if deterministic else features.new_empty(self.n_positions, n, bins).exponential_().log_()
+        chosen_bins: list[th.Tensor] = []
+        p = 0
+        while p < self.n_positions:
+            depth = min(self.lookahead + 1, self.n_positions - p)
+            # Group j: the pre-activation of position p + j after every combination of bins at p .. p + j - 1.
+            groups = [pre.unsqueeze(2)]  # [E, N, B^j, H0]
+            for j in range(1, depth):
+                level, dim = self._order[p + j - 1]
+                delta = self.centroid_shift[level].view(1, bins, 1) * w_centroid[:, dim].unsqueeze(1)  # [E, B, H0]
+                groups.append((groups[-1].unsqueeze(3) + delta.view(e, 1, 1, bins, h0)).view(e, n, -1, h0))
+            rows = th.cat([g + w_position[:, p + j].view(e, 1, 1, h0) for j, g in enumerate(groups)], dim=2)
+            hidden = net.body(rows.view(e, -1, h0)).view(e, n, rows.shape[2], -1)
+            node = None  # index of the chosen prefix within group j (group 0 has one row)
+            for j in range(depth):
+                if node is None:
+                    h = hidden[:, :, 0]
+                else:
+                    group = hidden[:, :, (bins**j - 1) // (bins - 1) :]  # groups 0 .. j-1 hold 1 + B + ... rows
+                    h = group.gather(2, node.view(1, n, 1, 1).expand(e, n, 1, hidden.shape[-1])).squeeze(2)
+                # u / alpha in one call; log_softmax(u / alpha) = A / alpha, then the min over the two networks.
+                bias, weight = net.head_bias[:, p + j], net.head_weight[:, p + j]
+                u = th.baddbmm(bias, h, weight, beta=inv_alpha, alpha=inv_alpha)
+                scores = F.log_softmax(u, dim=-1).min(dim=0).values  # [N, B]
+                if noise is not None:
+                    scores = scores - noise[p + j]
+                chosen = scores.argmax(dim=-1)
+                chosen_bins.append(chosen)
+                if j + 1 < depth:
+                    node = chosen if node is None else node * bins + chosen
+                if p + j + 1 < self.n_positions:
+                    level, dim = self._order[p + j]
+                    shift = self.centroid_shift[level].index_select(0, chosen)
+                    pre = th.addcmul(pre, shift.view(1, n, 1), w_centroid[:, dim : dim + 1])
+            p += depth
         order = th.stack(chosen_bins, dim=1)  # [N, P] in position order
         if self.dims_outer:
             return order.view(n, dims, self.levels).transpose(1, 2).contiguous()
         return order.view(n, self.levels, dims)
 
-    def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+    def _act(self, observation: PyTorchObs, deterministic: bool) -> th.Tensor:
         indices = self.act(self.extract(observation), target=self.act_with == "target", deterministic=deterministic)
         return self.c2f.decode(indices)
 
@@ -377,6 +433,7 @@ class ARSQPolicy(C2FPolicy):
             layer_norm=self.layer_norm,
             act_with=self.act_with,
             dims_outer=self.dims_outer,
+            lookahead=self.lookahead,
         )
         return data
 

@@ -66,6 +66,7 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
     :param bc_loss: kind of BC loss (each algorithm lists its choices)
     :param augment_images: random shift of image observations in ``train()``
     :param max_grad_norm: gradient clipping (None: off, as in the papers)
+    :param mixed_precision: run the update's matrix products under bf16 autocast (see :meth:`_autocast`)
     """
 
     policy: C2FPolicy
@@ -94,6 +95,7 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         bc_loss: str = "margin",
         augment_images: bool = True,
         max_grad_norm: float | None = None,
+        mixed_precision: bool = False,
         replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -144,6 +146,7 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         self.bc_loss = bc_loss
         self.augment_images = augment_images
         self.max_grad_norm = max_grad_norm
+        self.mixed_precision = mixed_precision
         self._policy_alias = policy if isinstance(policy, str) else None
 
     # --- set-up -------------------------------------------------------------------------------
@@ -258,6 +261,15 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
     @abstractmethod
     def _update(self, data: DemoReplayBufferSamples) -> dict[str, th.Tensor]:
         """One gradient step on a batch; returns detached scalar statistics for the logger."""
+
+    def _autocast(self) -> th.autocast:
+        """bf16 autocast of the network passes of an update when ``mixed_precision`` is on.
+
+        Matrix products run in bf16; each algorithm casts its outputs back to fp32 before the
+        distributions, normalisations and losses. Several times faster on GPUs and on CPUs with
+        AVX512-BF16/AMX, slow on CPUs without them.
+        """
+        return th.autocast(device_type=self.device.type, dtype=th.bfloat16, enabled=self.mixed_precision)
 
     def _augmented(self, data: DemoReplayBufferSamples) -> tuple[Any, Any]:
         """Observations and next observations, randomly shifted when they hold images (training only)."""

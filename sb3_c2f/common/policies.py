@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import shutil
 from abc import abstractmethod
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -34,6 +37,11 @@ class C2FPolicy(BasePolicy):
     :param normalize_images: divide images by 255
     :param optimizer_class: optimizer (AdamW in both papers)
     :param optimizer_kwargs: its keyword arguments
+    :param compile_acting: run acting (``predict``, and so data collection) through
+        ``torch.compile``: the element-wise work around the small matmuls of one observation
+        is fused, 1.2-1.5x (CQN) and 1.7-2x (ARSQ) faster per call on this project's CPU
+        (``benchmarks/arsq_cost.py``). The first call per batch size and ``deterministic``
+        flag compiles (4-30 s there); on a CPU it needs a C++ compiler.
     """
 
     features_extractor: C2FFeaturesExtractor
@@ -50,6 +58,7 @@ class C2FPolicy(BasePolicy):
         normalize_images: bool = True,
         optimizer_class: type[th.optim.Optimizer] = th.optim.AdamW,
         optimizer_kwargs: dict[str, Any] | None = None,
+        compile_acting: bool = False,
     ) -> None:
         super().__init__(
             observation_space,
@@ -67,6 +76,8 @@ class C2FPolicy(BasePolicy):
         self.c2f = CoarseToFine(levels, bins, self.action_dim)
         self.features_extractor = self.make_features_extractor()  # type: ignore[assignment]
         self.features_dim = self.features_extractor.features_dim
+        self.compile_acting = compile_acting
+        self._compiled_act: Callable[[PyTorchObs, bool], th.Tensor] | None = None
 
     @property
     def image_keys(self) -> list[str]:
@@ -93,6 +104,20 @@ class C2FPolicy(BasePolicy):
     def forward(self, obs: PyTorchObs, deterministic: bool = False) -> th.Tensor:
         return self._predict(obs, deterministic=deterministic)
 
+    def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+        if not self.compile_acting:
+            # inference_mode (stricter than SB3's no_grad): no version counters, less per-op overhead.
+            with th.inference_mode():
+                return self._act(observation, deterministic)
+        if self._compiled_act is None:
+            check_compiler(self.device)
+            self._compiled_act = th.compile(self._act, dynamic=False)
+        return self._compiled_act(observation, deterministic)
+
+    @abstractmethod
+    def _act(self, observation: PyTorchObs, deterministic: bool) -> th.Tensor:
+        """Actions in ``[-1, 1]`` for a preprocessed batch of observations; defined by each algorithm."""
+
     @abstractmethod
     def q_value(self, obs: PyTorchObs, actions: th.Tensor) -> th.Tensor:
         """One Q estimate per row for actions in ``[-1, 1]``; defined by each algorithm."""
@@ -107,9 +132,22 @@ class C2FPolicy(BasePolicy):
             normalize_images=self.normalize_images,
             optimizer_class=self.optimizer_class,
             optimizer_kwargs=self.optimizer_kwargs,
+            compile_acting=self.compile_acting,
             lr_schedule=self._dummy_schedule,
         )
         return data
+
+
+def check_compiler(device: th.device) -> None:
+    """``torch.compile`` on a CPU generates C++: fail early, with the fix, when no compiler is found."""
+    if device.type != "cpu":
+        return
+    candidates = [os.environ.get("CXX") or "", "g++", "clang++", "c++"]
+    if not any(name and shutil.which(name) for name in candidates):
+        raise RuntimeError(
+            "compile_acting=True needs a C++ compiler for torch.compile on the CPU (none of $CXX, g++, "
+            "clang++, c++ is on PATH). Install one (e.g. `apt install g++`) or set compile_acting=False."
+        )
 
 
 def check_policy_space(policy_name: str, observation_space: spaces.Space) -> None:

@@ -173,6 +173,7 @@ class CQN(C2FOffPolicyAlgorithm):
             bc_loss=bc_loss,
             augment_images=augment_images,
             max_grad_norm=max_grad_norm,
+            mixed_precision=mixed_precision,
             replay_buffer_class=replay_buffer_class,
             replay_buffer_kwargs=replay_buffer_kwargs,
             policy_kwargs=policy_kwargs,
@@ -182,7 +183,6 @@ class CQN(C2FOffPolicyAlgorithm):
             seed=seed,
             device=device,
         )
-        self.mixed_precision = mixed_precision
         if _init_setup_model:
             self._setup_model()
 
@@ -196,7 +196,7 @@ class CQN(C2FOffPolicyAlgorithm):
         policy = self.policy
         obs, next_obs = self._augmented(data)
         act_idx = policy.c2f.encode(data.actions)
-        with th.autocast(device_type=self.device.type, dtype=th.bfloat16, enabled=self.mixed_precision):
+        with self._autocast():
             features = policy.extract(obs)
             logits = policy.logits(features, act_idx)  # [N, L, D, B, atoms]
             with th.no_grad():
@@ -262,7 +262,6 @@ class CQN(C2FOffPolicyAlgorithm):
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "critic", "critic_target"]
-
 
 
 __all__ = ["CQN", "CQNPolicy"]

@@ -153,6 +153,7 @@ class CQNPolicy(C2FPolicy):
         normalize_images: bool = True,
         optimizer_class: type[th.optim.Optimizer] = th.optim.AdamW,
         optimizer_kwargs: dict[str, Any] | None = None,
+        compile_acting: bool = False,
     ) -> None:
         super().__init__(
             observation_space,
@@ -165,6 +166,7 @@ class CQNPolicy(C2FPolicy):
             normalize_images=normalize_images,
             optimizer_class=optimizer_class,
             optimizer_kwargs=optimizer_kwargs,
+            compile_acting=compile_acting,
         )
         if act_with not in ("target", "online"):
             raise ValueError(f"act_with must be 'target' or 'online', got {act_with!r}")
@@ -226,9 +228,7 @@ class CQNPolicy(C2FPolicy):
         return q[:, -1].mean(dim=-1)
 
     # --- acting -------------------------------------------------------------------------------
-    @th.inference_mode()
-    def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
-        # inference_mode (stricter than SB3's no_grad): no version counters, less per-op overhead.
+    def _act(self, observation: PyTorchObs, deterministic: bool) -> th.Tensor:
         features = self.extract(observation)
         indices = self.zoom_in(features, target=self.act_with == "target", random_ties=not deterministic)
         actions = self.c2f.decode(indices)
