@@ -41,7 +41,7 @@ class C2FPolicy(BasePolicy):
         ``torch.compile``: the element-wise work around the small matmuls of one observation
         is fused, 1.2-1.5x (CQN) and 1.7-2x (ARSQ) faster per call on this project's CPU
         (``benchmarks/arsq_cost.py``). The first call per batch size and ``deterministic``
-        flag compiles (4-30 s there); on a CPU it needs a C++ compiler.
+        flag compiles (3-28 s there, ``first_call_s``); on a CPU it needs a C++ compiler.
     """
 
     features_extractor: C2FFeaturesExtractor
