@@ -6,19 +6,20 @@ export MUJOCO_GL ?= egl
 
 .PHONY: setup run test test-all lint bench clean
 
-$(STAMP): setup.cfg pyproject.toml Makefile
+$(STAMP): setup.cfg setup.py pyproject.toml Makefile
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	# torch first: the pinned CPU build is on disk; any other version downloads several GB.
 	$(PY) -m pip install -q torch==2.13.0
-	$(PY) -m pip install -q -e ".[envs,zoo,datasets,dev]"
+	$(PY) -m pip install -q -e ".[envs,robosuite,zoo,datasets,benchmark,distributed,dev]"
 	touch $(STAMP)
 
 setup: $(STAMP)
 
-## Train CQN with demonstrations on the default task and print its evaluation.
+## The default head-to-head benchmark (CQN vs SAC, two Meta-World tasks, 10 demos; ~15 min on 2 cores):
+## prints the table and the path of the PNGs (runs/bench/). Running it again resumes or skips the runs.
 run: $(STAMP)
-	$(PY) -m sb3_c2f.run
+	$(PY) -m sb3_c2f.benchmark
 
 ## The default test suite (slow tests excluded).
 test: $(STAMP)

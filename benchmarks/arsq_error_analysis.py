@@ -36,7 +36,7 @@ import torch as th
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
 
-from one_step import OneStepEnv, error_analysis_reward, one_step_episodes, uniform_dataset  # noqa: E402
+from one_step import OneStepEnv, constant_obs, error_analysis_reward, one_step_episodes, uniform_dataset  # noqa: E402
 
 from sb3_c2f import ARSQ, CQN  # noqa: E402
 
@@ -75,10 +75,10 @@ def run(method: str, seed: int, args: argparse.Namespace) -> dict[str, Any]:
     start = time.perf_counter()
     model.pretrain(args.updates, log_interval=args.updates)
     seconds = time.perf_counter() - start
-    obs = np.zeros((args.n_test, 1), dtype=np.float32)
+    obs = constant_obs(args.n_test)
     pred = model.q_value(obs, test_a)
     err = pred - test_r
-    greedy, _ = model.predict(np.zeros(1, dtype=np.float32), deterministic=True)
+    greedy, _ = model.predict(constant_obs(), deterministic=True)
     return {
         "method": method,
         "seed": seed,

@@ -98,7 +98,7 @@ def main() -> None:
     parser.add_argument("--tasks", nargs="*", default=None, help="registered ids (default: all)")
     parser.add_argument("--unlimited", action="store_true", help="500-step limit instead of the registered one")
     args = parser.parse_args()
-    env_ids = args.tasks or c2f_envs.list_tasks()
+    env_ids = args.tasks or c2f_envs.list_tasks("metaworld")
     name = "envs_episode_lengths" if args.unlimited else "envs_demo_success"
     command = "python benchmarks/envs_demo_success.py" + (" --unlimited" if args.unlimited else "")
     if args.episodes != 50:

@@ -88,7 +88,7 @@ def main() -> None:
         "steps_per_second": {},
         "ms_per_frame": {},
     }
-    for env_id in c2f_envs.list_tasks():
+    for env_id in c2f_envs.list_tasks("metaworld"):
         row = {c: round(steps_per_second(env_id, c, args.steps)) for c in ("joint_delta", "ee_delta")}
         results["steps_per_second"][env_id] = row
         print(env_id, row, flush=True)

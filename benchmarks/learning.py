@@ -4,12 +4,16 @@
    demos. CQN (3 levels x 5 bins) against the single-level variant with the same 5 bins per
    level (the paper's Table 1a claim: coarse-to-fine resolution matters).
 2. ``pendulum``: CQN without demos on dense-reward ``Pendulum-v1``.
+3. ``metaworld``: CQN with 10 scripted demos on sparse Meta-World tasks (state observations), the
+   same explicit settings whatever the library defaults are, so that two versions of the code can
+   be compared (run it with ``PYTHONPATH`` pointing at an older checkout for the "before" side).
 
 Usage::
 
     python benchmarks/learning.py --task finereach --seeds 0 1 2
     python benchmarks/learning.py --task pendulum --seeds 0 1
     python benchmarks/learning.py --task pendulum-random --seeds 0 1   # random-policy reference
+    python benchmarks/learning.py --task metaworld --seeds 0 1 --tag after
 
 Results go to ``benchmarks/results/learning_<task>.json``.
 """
@@ -47,14 +51,11 @@ def success_rate(model: CQN, env_id: str, n_episodes: int, seed: int) -> float:
     return wins / n_episodes
 
 
-def run_finereach(seed: int, levels: int, bins: int, args: argparse.Namespace) -> dict[str, Any]:
-    env_id = "C2F/FineReach-v0"
-    demos = toy.fine_reach_demos(args.demos, seed=1000 * seed)
-    model = CQN(
+def demo_cqn(env_id: str, demos: list, seed: int, **kwargs: Any) -> CQN:
+    """CQN with the settings of these runs: 128 + 128 rows, lr 1e-4, 256 x 256, learning from step 0."""
+    return CQN(
         "MlpPolicy",
         env_id,
-        levels=levels,
-        bins=bins,
         demonstrations=demos,
         batch_size=128,
         demo_batch_size=128,
@@ -62,21 +63,48 @@ def run_finereach(seed: int, levels: int, bins: int, args: argparse.Namespace) -
         learning_starts=0,
         policy_kwargs={"net_arch": [256, 256]},
         seed=seed,
+        **kwargs,
     )
-    start = time.perf_counter()
-    curve = []
-    model.pretrain(args.pretrain_steps)
-    curve.append({"env_steps": 0, "success": success_rate(model, env_id, args.eval_episodes, seed)})
-    chunk = args.timesteps // 4
+
+
+def success_curve(model: CQN, env_id: str, seed: int, args: argparse.Namespace) -> list[dict[str, float]]:
+    """Success before interaction (after any pretraining), then after each quarter of the online steps."""
+    curve = [{"env_steps": 0, "success": success_rate(model, env_id, args.eval_episodes, seed)}]
     for _ in range(4):
-        model.learn(chunk, reset_num_timesteps=False)
+        model.learn(args.timesteps // 4, reset_num_timesteps=False)
         curve.append(
             {"env_steps": model.num_timesteps, "success": success_rate(model, env_id, args.eval_episodes, seed)}
         )
+        print(env_id, seed, curve[-1], flush=True)
+    return curve
+
+
+def run_finereach(seed: int, levels: int, bins: int, args: argparse.Namespace) -> dict[str, Any]:
+    env_id = "C2F/FineReach-v0"
+    model = demo_cqn(env_id, toy.fine_reach_demos(args.demos, seed=1000 * seed), seed, levels=levels, bins=bins)
+    start = time.perf_counter()
+    model.pretrain(args.pretrain_steps)
+    curve = success_curve(model, env_id, seed, args)
     return {
         "seed": seed,
         "levels": levels,
         "bins": bins,
+        "curve": curve,
+        "final_success": curve[-1]["success"],
+        "wall_s": round(time.perf_counter() - start, 1),
+        "relabelled_episodes": model.replay_buffer.n_relabelled,
+    }
+
+
+def run_metaworld(env_id: str, seed: int, args: argparse.Namespace) -> dict[str, Any]:
+    import c2f_envs
+
+    model = demo_cqn(env_id, c2f_envs.generate_demos(env_id, args.demos, seed=1000 * (seed + 1)), seed)
+    start = time.perf_counter()
+    curve = success_curve(model, env_id, seed, args)
+    return {
+        "env_id": env_id,
+        "seed": seed,
         "curve": curve,
         "final_success": curve[-1]["success"],
         "wall_s": round(time.perf_counter() - start, 1),
@@ -122,7 +150,9 @@ def run_pendulum(seed: int, args: argparse.Namespace) -> dict[str, Any]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--task", choices=["finereach", "pendulum", "pendulum-random"], required=True)
+    parser.add_argument("--task", choices=["finereach", "pendulum", "pendulum-random", "metaworld"], required=True)
+    parser.add_argument("--envs", nargs="+", default=["C2F/MW-drawer-open-v3", "C2F/MW-button-press-v3"])
+    parser.add_argument("--tag", default="", help="suffix of the results file, e.g. before / after")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--timesteps", type=int, default=None)
     parser.add_argument("--pretrain-steps", type=int, default=3000)
@@ -146,6 +176,24 @@ def main() -> None:
                 "final_success_per_seed": [r["final_success"] for r in runs if r["levels"] == levels],
             }
             for levels in (3, 1)
+        }
+    elif args.task == "metaworld":
+        args.timesteps = args.timesteps or 6000
+        args.eval_episodes = args.eval_episodes or 25
+        args.demos = 10 if args.demos == 50 else args.demos
+        for env_id in args.envs:
+            for seed in args.seeds:
+                runs.append(run_metaworld(env_id, seed, args))
+                print(json.dumps(runs[-1]), flush=True)
+        summary = {
+            env_id: {
+                "final_success_mean": float(np.mean([r["final_success"] for r in runs if r["env_id"] == env_id])),
+                "final_success_per_seed": [r["final_success"] for r in runs if r["env_id"] == env_id],
+                "curve_mean": [
+                    float(np.mean([r["curve"][i]["success"] for r in runs if r["env_id"] == env_id])) for i in range(5)
+                ],
+            }
+            for env_id in args.envs
         }
     elif args.task == "pendulum-random":
         # Reference point: the uniform random policy, evaluated like the trained agents.
@@ -179,7 +227,10 @@ def main() -> None:
         "runs": runs,
         "torch_threads": th.get_num_threads(),
     }
-    path = RESULTS / f"learning_{args.task}.json"
+    import sb3_c2f
+
+    out["sb3_c2f_path"] = str(Path(sb3_c2f.__file__).parent)
+    path = RESULTS / f"learning_{args.task}{'_' + args.tag if args.tag else ''}.json"
     path.write_text(json.dumps(out, indent=2))
     print(json.dumps(summary, indent=2))
     print(f"wrote {path}")

@@ -1,21 +1,25 @@
-"""c2f_envs: a sparse-reward Meta-World v3 suite with joint-delta control, pixels and scripted demonstrations.
+"""c2f_envs: sparse-reward Meta-World v3 and robosuite suites with joint-delta control, pixels and scripted demos.
 
-``import c2f_envs`` registers the tasks with Gymnasium (``gym.make("C2F/MW-drawer-open-v3")``) without
-importing MuJoCo or Meta-World; they are imported when the first env is made. It also registers the
-simulator-free toy task ``C2F/FineReach-v0`` (``c2f_envs.toy``).
+``import c2f_envs`` registers the tasks with Gymnasium (``gym.make("C2F/MW-drawer-open-v3")``,
+``gym.make("C2F/RS-Lift-v0")``) without importing MuJoCo, Meta-World or robosuite; they are imported when
+the first env is made. It also registers the simulator-free toy task ``C2F/FineReach-v0``
+(``c2f_envs.toy``).
 """
 
 from c2f_envs.demos import DemoGenerationError, generate_demos
 from c2f_envs.registration import list_tasks, register_envs
-from c2f_envs.tasks import ID_PREFIX, TASKS, TaskSpec
+from c2f_envs.tasks import ID_PREFIX, RS_ID_PREFIX, RS_TASKS, TASKS, RobosuiteTaskSpec, TaskSpec
 from c2f_envs.toy import fine_reach_demos, register_toy_envs
 
 register_envs()
 
 __all__ = [
     "ID_PREFIX",
+    "RS_ID_PREFIX",
+    "RS_TASKS",
     "TASKS",
     "DemoGenerationError",
+    "RobosuiteTaskSpec",
     "TaskSpec",
     "fine_reach_demos",
     "generate_demos",

@@ -1,4 +1,4 @@
-"""The Meta-World v3 tasks of the suite, their ids and episode limits.
+"""The Meta-World v3 and robosuite tasks of the suite, their ids and episode limits.
 
 This module is import-light: it only holds data (no MuJoCo, no Meta-World).
 """
@@ -67,3 +67,41 @@ _TASKS: tuple[TaskSpec, ...] = (
 )
 
 TASKS: dict[str, TaskSpec] = {spec.env_id: spec for spec in _TASKS}
+
+
+#: Namespace of the robosuite ids: ``C2F/RS-<robosuite environment>-v0``.
+RS_ID_PREFIX = "C2F/RS-"
+
+
+@dataclass(frozen=True)
+class RobosuiteTaskSpec:
+    """One robosuite task of the suite (Panda arm).
+
+    :param rs_name: the robosuite environment name (e.g. ``"Lift"``).
+    :param max_episode_steps: time limit of the registered env (20 steps per second), derived from the
+        scripted expert's episode lengths (see ``benchmarks/robosuite_demo_success.py --unlimited``).
+    :param category: a short label grouping the task with similar RLBench tasks.
+    """
+
+    rs_name: str
+    max_episode_steps: int
+    category: str
+
+    @property
+    def env_id(self) -> str:
+        """The Gymnasium id under which the task is registered."""
+        return f"{RS_ID_PREFIX}{self.rs_name}-v0"
+
+
+# Episode limits: 1.5 x the longest successful scripted demo over seeds 0-49 in either control mode, rounded up
+# to a multiple of 10 (measured by `benchmarks/robosuite_demo_success.py --unlimited`; see docs/envs.md).
+_RS_TASKS: tuple[RobosuiteTaskSpec, ...] = (
+    RobosuiteTaskSpec("Lift", 60, "pick-and-lift"),
+    RobosuiteTaskSpec("Stack", 150, "stacking"),
+    RobosuiteTaskSpec("Door", 190, "door"),
+    RobosuiteTaskSpec("PickPlaceCan", 300, "pick-and-place"),
+    RobosuiteTaskSpec("NutAssemblyRound", 290, "assembly"),
+    RobosuiteTaskSpec("NutAssemblySquare", 320, "assembly"),
+)
+
+RS_TASKS: dict[str, RobosuiteTaskSpec] = {spec.env_id: spec for spec in _RS_TASKS}

@@ -17,7 +17,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from c2f_envs.demos import EpisodeRecorder
+from c2f_envs.episodes import Episode, EpisodeRecorder
+from c2f_envs.registration import register_task
 
 
 class FineReachEnv(gym.Env):
@@ -83,12 +84,16 @@ class FineReachEnv(gym.Env):
         return np.clip(0.5 * (self._target - self._pos) / self.step_size, -1.0, 1.0).astype(np.float32)
 
 
-def fine_reach_demos(n_episodes: int, seed: int = 0, **env_kwargs: Any) -> list[dict[str, Any]]:
-    """Successful scripted episodes of ``C2F/FineReach-v0`` (Minari layout)."""
+def fine_reach_demos(n_episodes: int, seed: int = 0, **env_kwargs: Any) -> list[Episode]:
+    """Successful scripted episodes of ``C2F/FineReach-v0`` (Minari layout).
+
+    Observations are single frames whatever ``frame_stack`` says (the replay buffer stacks them).
+    """
+    env_kwargs.pop("frame_stack", None)
     env = gym.make("C2F/FineReach-v0", **env_kwargs)
     expert = env.unwrapped
     assert isinstance(expert, FineReachEnv)
-    episodes: list[dict[str, Any]] = []
+    episodes: list[Episode] = []
     ep_seed = seed
     while len(episodes) < n_episodes:
         obs, _ = env.reset(seed=ep_seed)
@@ -107,9 +112,8 @@ def fine_reach_demos(n_episodes: int, seed: int = 0, **env_kwargs: Any) -> list[
 
 
 def register_toy_envs() -> None:
-    """Register the toy tasks (idempotent)."""
-    if "C2F/FineReach-v0" not in gym.registry:
-        gym.register("C2F/FineReach-v0", entry_point="c2f_envs.toy:FineReachEnv", max_episode_steps=50)
+    """Register the toy tasks (idempotent); like every ``C2F/*`` id they take ``frame_stack=K``."""
+    register_task("C2F/FineReach-v0", "c2f_envs.toy:FineReachEnv", max_episode_steps=50)
 
 
 register_toy_envs()

@@ -26,7 +26,7 @@ import torch as th
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from one_step import OneStepEnv, motivating_dataset, motivating_reward, one_step_episodes  # noqa: E402
+from one_step import OneStepEnv, constant_obs, motivating_dataset, motivating_reward, one_step_episodes  # noqa: E402
 
 from sb3_c2f import ARSQ, CQN  # noqa: E402
 
@@ -67,7 +67,7 @@ def train_offline(
 
 
 def greedy_action(model: ARSQ | CQN) -> np.ndarray:
-    action, _ = model.predict(np.zeros(1, dtype=np.float32), deterministic=True)
+    action, _ = model.predict(constant_obs(), deterministic=True)
     return action
 
 
@@ -87,7 +87,7 @@ def main() -> None:
             model = train_offline(algo, args.levels, args.bins, args.updates, seed=seed)
             action = greedy_action(model)
             reward = motivating_reward(action)[0]
-            q = model.q_value(np.zeros((4, 1), dtype=np.float32), quadrants)
+            q = model.q_value(constant_obs(4), quadrants)
             print(
                 f"{algo.__name__:4s} seed {seed}: deterministic action ({action[0]:+.2f}, {action[1]:+.2f}) "
                 f"reward {reward:+.1f} {'(optimal mode)' if reward == 1.0 else '(not optimal)'}; "

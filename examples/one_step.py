@@ -1,6 +1,6 @@
 """One-step tasks with a known reward landscape, for offline analyses of Q decomposition.
 
-The agent sees a constant observation, picks a 2-D action in ``[-1, 1]^2``, gets
+The agent sees a constant observation (:func:`constant_obs`), picks a 2-D action in ``[-1, 1]^2``, gets
 ``reward(action)`` and the episode terminates, so the true Q-function is the reward
 landscape. Used by ``motivating_example.py`` (ARSQ paper, Fig. 1 and appendix C.1), by
 ``benchmarks/arsq_error_analysis.py`` (appendix G, Table 4) and by the tests.
@@ -21,6 +21,13 @@ from gymnasium import spaces
 RewardFn = Callable[[np.ndarray], np.ndarray]
 
 
+def constant_obs(n: int | None = None) -> np.ndarray:
+    """The constant observation (``[1]``), or ``n`` rows of it. Not zero: the networks' feature
+    trunks are bias-free linears followed by a layer norm (as in the authors' code), which map a
+    zero input to a zero feature vector and would leave the critics no observation offset."""
+    return np.ones(1 if n is None else (n, 1), dtype=np.float32)
+
+
 class OneStepEnv(gym.Env):
     """Constant observation, one 2-D action, reward from ``reward_fn``, then termination.
 
@@ -34,16 +41,16 @@ class OneStepEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        return np.zeros(1, dtype=np.float32), {}
+        return constant_obs(), {}
 
     def step(self, action: np.ndarray):
         reward = float(self.reward_fn(np.asarray(action, dtype=np.float64).reshape(1, 2))[0])
-        return np.zeros(1, dtype=np.float32), reward, True, False, {}
+        return constant_obs(), reward, True, False, {}
 
 
 def one_step_episodes(actions: np.ndarray, rewards: np.ndarray) -> list[dict[str, Any]]:
     """Terminal one-step episodes in the Minari layout, one per ``(action, reward)`` row."""
-    obs = np.zeros((2, 1), dtype=np.float32)
+    obs = constant_obs(2)
     return [
         {
             "observations": obs,

@@ -19,9 +19,10 @@ import gymnasium as gym
 import numpy as np
 
 from sb3_c2f import CQN
+from sb3_c2f.common.demos import Episode
 
 
-def make_demos(env_id: str, n_episodes: int, seed: int) -> list[dict[str, Any]]:
+def make_demos(env_id: str, n_episodes: int, seed: int) -> list[Episode]:
     if env_id.startswith("C2F/FineReach"):
         from c2f_envs.toy import fine_reach_demos
 

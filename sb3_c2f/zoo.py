@@ -10,14 +10,75 @@ are registered, and can generate scripted demonstrations for the run::
 
 Logs go to ``logs/{algo}/{env}_{N}/`` as with any zoo run (``rl_zoo3 plot_train`` reads them).
 Needs the ``zoo`` extra: ``pip install 'sb3-c2f[zoo]'``.
+
+A config entry with ``demo_action_scaling: true`` (CQN paper, appendix B) needs ``--demos``: the
+wrapper computes :class:`~sb3_c2f.common.wrappers.DemoActionScaling` bounds from the demos, writes
+a copy of the entry with the wrapper as ``env_wrapper`` (so ``enjoy`` rebuilds it from the run's
+``config.yml``) and passes the demos in the wrapper's action units.
 """
 
 from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
+if TYPE_CHECKING:
+    from sb3_c2f.common.demos import Episode
+
+#: The configs in a source checkout (``zoo_configs/`` at the top of the repository).
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "zoo_configs"
+#: Key of a config entry that turns on data-driven action scaling (not an algorithm argument).
+DEMO_ACTION_SCALING = "demo_action_scaling"
+
+
+def config_dir() -> Path:
+    """Folder of the ``<algo>.yml`` files: the installed package data, else the source checkout's."""
+    from importlib import resources
+
+    try:
+        path = Path(str(resources.files("sb3_c2f.zoo_configs")))
+    except ModuleNotFoundError:
+        # An editable install made before zoo_configs became package data.
+        return CONFIG_DIR
+    return path if path.is_dir() else CONFIG_DIR
+
+
+def scaled_config(conf_file: Path, env_id: str, demos: list[Episode], out: Path) -> tuple[Path, list[Episode]] | None:
+    """Honour ``demo_action_scaling`` of ``env_id``'s entry (or ``default``) in ``conf_file``.
+
+    :return: ``None`` when the entry does not have the key; otherwise the path of a config with the key
+        replaced by the equivalent ``env_wrapper`` and the demos in the wrapper's units
+    """
+    import gymnasium as gym
+    import yaml
+
+    from sb3_c2f.common.wrappers import DemoActionScaling
+
+    table = yaml.safe_load(conf_file.read_text()) or {}
+    entry = table.get(env_id, table.get("default"))
+    if not isinstance(entry, dict) or DEMO_ACTION_SCALING not in entry:
+        return None
+    entry = dict(entry)
+    if entry.pop(DEMO_ACTION_SCALING):
+        if not demos:
+            raise SystemExit(
+                f"{conf_file} sets {DEMO_ACTION_SCALING}: true for {env_id}, which needs demonstrations: add --demos N"
+            )
+        env = DemoActionScaling.from_demos(gym.make(env_id, **(entry.get("env_kwargs") or {})), demos, keep_dims=(-1,))
+        wrappers = entry.get("env_wrapper") or []
+        wrappers = [wrappers] if isinstance(wrappers, str | dict) else list(wrappers)
+        # Innermost wrapper: the zoo applies the list in order on the env it made.
+        entry["env_wrapper"] = [
+            {"sb3_c2f.common.wrappers.DemoActionScaling": {"low": env.low.tolist(), "high": env.high.tolist()}},
+            *wrappers,
+        ]
+        demos = env.scale_episodes(demos)
+        env.close()
+    path = out / f"{conf_file.stem}_{env_id.replace('/', '_')}.yml"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump({env_id: entry}, sort_keys=False))
+    return path, demos
 
 
 def register_zoo_algos() -> None:
@@ -62,19 +123,36 @@ def main(argv: list[str] | None = None) -> None:
     env_id = _option(rest, "--env")
     n_demos = _pop_option(rest, "--demos")
     if command == "train":
-        if "--conf-file" not in rest and "-conf" not in rest:
-            rest += ["--conf-file", str(CONFIG_DIR / f"{algo}.yml")]
+        conf_file = Path(_pop_option(rest, "--conf-file") or _pop_option(rest, "-conf") or config_dir() / f"{algo}.yml")
+        if n_demos is not None and algo not in ("cqn", "arsq"):
+            raise SystemExit(
+                f"--demos feeds cqn/arsq only; to train {algo} with the same demos in a demo replay buffer, "
+                "use python -m sb3_c2f.benchmark"
+            )
+        demos: list[Episode] | None = None
         if n_demos is not None:
             if env_id is None:
                 raise SystemExit("--demos needs --env")
-            from sb3_c2f.common.demos import save_episodes
             from sb3_c2f.run import make_demos
 
-            path = save_episodes(
-                Path("logs") / "demos" / f"{env_id.replace('/', '_')}_{n_demos}.npz",
-                make_demos(env_id, int(n_demos), seed=0),
-            )
-            rest += ["-params", f"demonstrations:{str(path)!r}"]
+            demos = make_demos(env_id, int(n_demos), seed=0)
+        if env_id is not None and conf_file.exists():
+            scaled = scaled_config(conf_file, env_id, demos or [], Path("logs") / "demos")
+            if scaled is not None:
+                conf_file = scaled[0]
+                demos = scaled[1] if demos is not None else None
+        rest += ["--conf-file", str(conf_file)]
+        if demos is not None:
+            from sb3_c2f.common.demos import save_episodes
+
+            assert env_id is not None
+            path = save_episodes(Path("logs") / "demos" / f"{env_id.replace('/', '_')}_{n_demos}.npz", demos)
+            item = f"demonstrations:{str(path)!r}"
+            # One -params list: argparse keeps only the last occurrence of the option.
+            if "-params" in rest:
+                rest.insert(rest.index("-params") + 1, item)
+            else:
+                rest += ["-params", item]
         from rl_zoo3.train import train as zoo_main
     else:
         from rl_zoo3.enjoy import enjoy as zoo_main

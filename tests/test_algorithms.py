@@ -237,3 +237,33 @@ def test_infinite_action_bounds_error(algo):
 
     with pytest.raises(ValueError, match="infinite bounds"):
         algo("CnnPolicy", DummyVecEnv([Unbounded]), **cnn_kwargs())
+
+
+def test_faithful_defaults_of_both_algorithms():
+    """Issue 8: the authors' released settings by default (1-step returns for both; CQN's C51 support
+    [-2, 2]; the authors' loss normalisation; two dueling streams; episode sampling)."""
+    cqn = CQN("MlpPolicy", "C2F/FineReach-v0", **tiny())
+    arsq = ARSQ("MlpPolicy", "C2F/FineReach-v0", **tiny())
+    for model in (cqn, arsq):
+        assert model.n_steps == 1 and model.loss_normalization == "authors" and model.sampling == "episode"
+        assert model.policy.trunk_dim == 64
+        assert model.policy.optimizer.defaults["weight_decay"] == 0.1
+    assert (cqn.policy.v_min, cqn.policy.v_max) == (-2.0, 2.0)
+    assert cqn.policy.critic.value_stream is not None and not cqn.policy.shared_dueling_body
+    assert not arsq.policy.position_input and arsq.policy.backbone == "shared" and arsq.policy.dim_conditioning
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_shared_arguments_are_declared_once(algo):
+    """CQN and ARSQ declare only their own arguments; the shared ones live in the base class."""
+    import inspect
+
+    from sb3_c2f.common.off_policy import C2FOffPolicyAlgorithm
+
+    own = set(inspect.signature(algo.__init__).parameters) - {"self", "kwargs", "policy", "env", "learning_rate"}
+    shared = set(inspect.signature(C2FOffPolicyAlgorithm.__init__).parameters)
+    assert own & shared <= {"bc_margin", "bc_loss", "policy_kwargs"}  # defaults that differ per algorithm
+    model = algo("MlpPolicy", "C2F/FineReach-v0", **tiny(tau=0.3, relabel_successes=False))
+    assert model.tau == 0.3 and not model.relabel_successes
+    with pytest.raises(TypeError):
+        algo("MlpPolicy", "C2F/FineReach-v0", 1e-4, 3)  # algorithm arguments are keyword-only

@@ -152,8 +152,8 @@ def test_lookahead_acting_is_the_same_function(dims_outer):
 def test_batched_and_per_member_paths_are_the_same_function(activation, layer_norm):
     """Acting uses the batched ensemble path, training the per-member one: they must agree."""
     th.manual_seed(0)
-    net = AdvantageEnsemble(5, 2, 4, 3, [8, 16, 8], activation, layer_norm)
-    values = ValueEnsemble(5, [8, 8], activation, layer_norm)
+    net = AdvantageEnsemble([5], None, 2, 4, 3, [8, 16, 8], activation, layer_norm, position_input=True)
+    values = ValueEnsemble([5], None, [8, 8], activation, layer_norm)
     with th.no_grad():
         for p in (*net.parameters(), *values.parameters()):
             p.add_(0.3 * th.randn_like(p))
@@ -201,21 +201,33 @@ def test_sampling_follows_softmax_of_min_advantage():
     th.testing.assert_close(freq, expected, atol=0.015, rtol=0)
 
 
-def test_bc_losses_match_the_paper_formulas():
-    model = make_model(levels=2, bins=3, dim=2, bc_margin=-0.05)
+@pytest.mark.parametrize("normalization", ["authors", "mean"])
+def test_bc_losses_match_the_paper_formulas(normalization):
+    """Eq. 15 (margin) and eq. 22 (BC-v) per demo row and position, then normalised: the authors sum
+    over positions and average the margin over the B - 1 other bins and over demo rows (D4RL
+    sqar.py); "mean" averages over positions and demo rows and sums the margin over the other bins."""
+    model = make_model(levels=2, bins=3, dim=2, bc_margin=-0.05, loss_normalization=normalization)
     policy = model.policy
     obs = obs_batch(model, 10)
     idx = th.randint(0, 3, (10, 2, 2))
-    is_demo = th.tensor([False] * 4 + [True] * 6)
+    is_demo = th.tensor([True, False, True, False, True, True, False, True, True, False])  # anywhere
+    demo_rows = [r for r in range(10) if is_demo[r]]
+    n_demo, n_pos = len(demo_rows), 4
     with th.no_grad():
         adv = policy.advantages(policy.extract(obs), idx)  # [E, P, N, B]
         demo_bins = policy.position_bins(idx)  # [P, N]
         eq15, eq22 = 0.0, 0.0
-        for i, p, r in itertools.product(range(2), range(4), range(4, 10)):
+        for i, p, r in itertools.product(range(2), range(n_pos), demo_rows):
             a, k = adv[i, p, r], demo_bins[p, r]
             others = th.cat([a[:k], a[k + 1 :]])
-            eq15 += th.clamp(others - a[k], min=-0.05).sum() / (4 * 6)
-            eq22 += th.clamp(th.logsumexp(others, 0) - a[k], min=-0.05) / (4 * 6)
+            margin = th.clamp(others - a[k], min=-0.05)
+            bc_v = th.clamp(th.logsumexp(others, 0) - a[k], min=-0.05)
+            if normalization == "authors":
+                eq15 += margin.mean() / n_demo
+                eq22 += bc_v / n_demo
+            else:
+                eq15 += margin.sum() / (n_pos * n_demo)
+                eq22 += bc_v / (n_pos * n_demo)
         th.testing.assert_close(model._bc_loss(adv, idx, is_demo), eq15)
         model.bc_loss = "bc-v"
         th.testing.assert_close(model._bc_loss(adv, idx, is_demo), eq22)
@@ -223,6 +235,8 @@ def test_bc_losses_match_the_paper_formulas():
         assert model._bc_loss(adv, idx, is_demo) == 0
     with pytest.raises(ValueError, match="bc_loss"):
         ARSQ("MlpPolicy", "C2F/FineReach-v0", bc_loss="fosd", **TINY)
+    with pytest.raises(ValueError, match="loss_normalization"):
+        ARSQ("MlpPolicy", "C2F/FineReach-v0", loss_normalization="paper", **TINY)
 
 
 def test_update_encodes_once_per_observation_and_updates_ema_targets():
@@ -243,7 +257,7 @@ def test_update_encodes_once_per_observation_and_updates_ema_targets():
         *zip(model.advantage_net_target.parameters(), before_a, model.advantage_net.parameters(), strict=True),
     ]:
         th.testing.assert_close(new, 0.7 * old + 0.3 * online)
-    assert model.logger.name_to_value["train/demo_fraction"] == 0.5
+    assert model.logger.name_to_value["train/demo_fraction"] >= 0.5  # the demo half, and flagged online rows
     assert np.isfinite(model.logger.name_to_value["train/critic_loss"])
 
 
@@ -268,7 +282,8 @@ def test_td_target_uses_min_of_value_targets():
         q = policy.q_values(obs[:1], th.zeros(1, 2))[:, 0]
     y = 0.25 + 0.5 * v_targ[:, 0].min()
     stats = model._update(data)
-    th.testing.assert_close(stats["critic_loss"], (0.5 * (q - y) ** 2).sum())
+    # Authors' normalisation: the squared error without 1/2, summed over the two pairs.
+    th.testing.assert_close(stats["critic_loss"], ((q - y) ** 2).sum())
 
 
 def test_dense_state_preset_and_save_load(tmp_path):
@@ -305,3 +320,140 @@ def test_act_with_target_or_online():
     assert not th.equal(online, target)  # the perturbed targets differ from the online networks
     with pytest.raises(ValueError, match="act_with"):
         ARSQ("MlpPolicy", "C2F/FineReach-v0", act_with="ema", **TINY)
+
+
+@pytest.mark.parametrize("plain_logsumexp", [False, True])
+def test_update_gradients_hold_no_subnormal_floats(monkeypatch, plain_logsumexp):
+    """Issue 15: at alpha = 0.001, spread advantages made softmax weights like exp(-90) and gradients
+    below fp32's smallest normal, which x86 CPUs multiply 10-100x slower, so every update got slower
+    as training spread the advantages. The floored logsumexp forms none; the plain one (control) does."""
+    import sb3_c2f.arsq.policies as arsq_policies
+
+    logsumexp = th.logsumexp if plain_logsumexp else arsq_policies.floored_logsumexp
+    tensors: list[th.Tensor] = []
+
+    def recording_logsumexp(x: th.Tensor, *args, **kwargs) -> th.Tensor:
+        # Records the gradient that reaches the heads' outputs (u / alpha) and what the head weights meet.
+        out = logsumexp(x, *args, **kwargs)
+        if x.requires_grad:
+            x.register_hook(tensors.append)
+            out.register_hook(tensors.append)
+        return out
+
+    monkeypatch.setattr(arsq_policies, "floored_logsumexp", recording_logsumexp)
+    demos = toy.fine_reach_demos(2)
+    model = make_model(levels=3, bins=5, alpha=0.001, noise=0.3, demonstrations=demos)
+    model.learn(25)  # fills the buffer and sets up the logger
+    tensors.clear()
+    model.train(gradient_steps=1, batch_size=8)
+    tensors += [p.grad for p in model.policy.parameters() if p.grad is not None]
+    assert len(tensors) > 2
+    n_subnormal = sum(int(((t != 0) & (t.abs() < th.finfo(t.dtype).tiny)).sum()) for t in tensors)
+    if plain_logsumexp:
+        assert n_subnormal > 0
+    else:
+        assert n_subnormal == 0
+
+
+def test_every_network_and_target_owns_its_trunks():
+    model = make_model(levels=2, bins=3, dim=2, alpha=0.1)
+    policy = model.policy
+    nets = (policy.value_net, policy.value_net_target, policy.advantage_net, policy.advantage_net_target)
+    assert all(net.trunks.trunk_dim == 64 for net in nets)
+    assert not any("trunk" in name for name, _ in policy.features_extractor.named_parameters())
+    online = {id(p) for net in nets[::2] for p in net.parameters()}
+    assert not online & {id(p) for net in nets[1::2] for p in net.parameters()}
+    obs, idx = obs_batch(model, 5), th.randint(0, 3, (5, 2, 2))
+    with th.no_grad():
+        features = policy.extract(obs)
+        before = (policy.values(features, target=True), policy.advantages(features, idx, target=True))
+        for net in nets[::2]:
+            for p in net.parameters():
+                p.add_(1.0)
+        after = (policy.values(features, target=True), policy.advantages(features, idx, target=True))
+    for b, a in zip(before, after, strict=True):
+        th.testing.assert_close(a, b, rtol=0, atol=0)  # no online parameter in a target pass
+    # The EMA covers the trunks: a target trunk moves towards its online one.
+    model.tau = 0.5
+    target_trunk = policy.value_net_target.trunks.weights[0].clone()
+    model.learn(25)
+    model.train(1, 8)
+    assert not th.equal(policy.value_net_target.trunks.weights[0], target_trunk)
+
+
+def test_untrained_deterministic_acting_breaks_exact_ties_uniformly():
+    model = ARSQ("MlpPolicy", toy.FineReachEnv(dim=2), levels=2, bins=5, **{**TINY, "seed": 0})  # zero heads
+    features = model.policy.extract(obs_batch(model, 500))
+    th.manual_seed(2)
+    with th.no_grad():
+        idx = model.policy.act(features, deterministic=True)
+    assert th.bincount(idx[:, 0].reshape(-1), minlength=5).min() > 130  # ~200 per bin, not all bin 0
+    th.manual_seed(2)
+    with th.no_grad():
+        assert th.equal(model.policy.act(features, deterministic=True), idx)  # seeded
+
+
+def test_position_input_switch():
+    authors = make_model(levels=2, bins=3, dim=2)
+    legacy = make_model(levels=2, bins=3, dim=2, policy_kwargs={"net_arch": [16, 16], "position_input": True})
+    n_in = authors.policy.advantage_net.in_weight.shape[1]
+    assert legacy.policy.advantage_net.in_weight.shape[1] == n_in + 4  # + one-hot of the 4 positions
+    for model in (authors, legacy):
+        features = model.policy.extract(obs_batch(model, 16))
+        with th.no_grad():
+            idx = model.policy.act(features, deterministic=True)
+            adv = model.policy.advantages(features, idx).min(0).values
+        assert th.equal(adv.argmax(-1), model.policy.position_bins(idx))
+
+
+@pytest.mark.parametrize(
+    "ablation",
+    [
+        {"dim_conditioning": False},
+        {"backbone": "level"},
+        {"backbone": "separate"},
+        {"backbone": "level", "dim_conditioning": False},
+    ],
+)
+def test_ablations_act_by_their_teacher_forced_advantages(ablation):
+    """w/o Dim Cond., Level Shared and Separate (section 5.4): deterministic acting is the argmax of
+    the teacher-forced advantages on its own choice, and the conditioning and backbones are as named."""
+    model = make_model(levels=2, bins=3, dim=3, alpha=0.05, policy_kwargs={"net_arch": [16, 16], **ablation})
+    policy = model.policy
+    features = policy.extract(obs_batch(model, 32))
+    with th.no_grad():
+        idx = policy.act(features, deterministic=True)
+        adv = policy.advantages(features, idx).min(0).values
+        assert th.equal(adv.argmax(-1), policy.position_bins(idx))
+        sampled = policy.act(features, deterministic=False)
+    assert not th.equal(sampled, idx)
+    groups = {"shared": 1, "level": 2, "separate": 6}[ablation.get("backbone", "shared")]
+    assert policy.advantage_net.n_groups == groups
+    assert policy.advantage_net.in_weight.shape[0] == 2 * groups
+    if not ablation.get("dim_conditioning", True):
+        # Every position of level l sees all dimensions refined up to level l - 1 only.
+        assert policy.refined.tolist() == [[0, 0, 0]] * 3 + [[1, 1, 1]] * 3
+    if groups > 1:
+        # Each backbone serves its own positions only: perturbing group 0's members moves group 0 alone.
+        obs_idx = th.randint(0, 3, (8, 2, 3))
+        with th.no_grad():
+            before = policy.advantages(features[:8], obs_idx)
+            policy.advantage_net.in_weight[:2].add_(1.0)
+            after = policy.advantages(features[:8], obs_idx)
+        moved = (after - before).abs().amax(dim=(0, 2, 3)) > 0
+        assert moved.tolist() == [p in policy.advantage_net._positions_of_group[0] for p in range(6)]
+    model.learn(25)
+    model.train(2, 8)
+
+
+def test_plain_ablation_is_one_level_without_dimension_conditioning():
+    """Plain (section 5.4): no coarse-to-fine (one level of B ** L bins) and no dimension conditioning."""
+    model = make_model(levels=1, bins=9, dim=2, alpha=0.05, policy_kwargs={"net_arch": [16], "dim_conditioning": False})
+    policy = model.policy
+    assert policy.n_positions == 2 and policy.refined.tolist() == [[0, 0], [0, 0]]
+    model.learn(25)
+    model.train(2, 8)
+    with pytest.raises(ValueError, match="dims_outer"):
+        make_model(levels=2, bins=3, dims_outer=True, policy_kwargs={"dim_conditioning": False})
+    with pytest.raises(ValueError, match="backbone"):
+        make_model(policy_kwargs={"backbone": "per-dim"})

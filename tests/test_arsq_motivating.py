@@ -17,7 +17,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
 
 from motivating_example import greedy_action, train_offline  # noqa: E402
-from one_step import motivating_dataset, motivating_reward  # noqa: E402
+from one_step import constant_obs, motivating_dataset, motivating_reward  # noqa: E402
 
 from sb3_c2f import ARSQ, CQN  # noqa: E402
 
@@ -38,7 +38,7 @@ def test_arsq_finds_the_rare_optimal_mode(seed):
     model = train_offline(ARSQ, seed=seed)
     assert motivating_reward(greedy_action(model))[0] == 1.0
     # The learnt Q = min_i (V_i + sum A_i) recovers every mode's reward.
-    q = model.q_value(np.zeros((4, 1), dtype=np.float32), CENTRES)
+    q = model.q_value(constant_obs(4), CENTRES)
     np.testing.assert_allclose(q, [1.0, 0.1, -1.0, -1.0], atol=0.1)
 
 

@@ -104,8 +104,12 @@ def test_pick_bins_greedy_and_random_tie_break():
     scores = th.tensor([[0.0, 1.0, 0.5], [2.0, 0.0, 0.0]])
     assert pick_bins(scores).tolist() == [1, 0]
     ties = th.zeros(4000, 5)
-    picks = pick_bins(ties)
-    counts = th.bincount(picks, minlength=5).float() / 4000
-    assert (counts > 0.15).all(), counts  # uniform over the five tied bins, not always bin 0
+    for random_if_flat in (True, False):  # exact ties: uniform in both modes, not always bin 0
+        counts = th.bincount(pick_bins(ties, random_if_flat), minlength=5).float() / 4000
+        assert (counts > 0.15).all(), counts
+    # Authors' rule: a near tie of two bins is random only when ALL bins are within the tolerance.
     near = th.tensor([[1.0, 1.0 - 1e-6, 0.0]]).repeat(2000, 1)
-    assert set(pick_bins(near).tolist()) == {0, 1}
+    assert set(pick_bins(near).tolist()) == {0}
+    flat = th.tensor([[1.0, 1.0 - 1e-6, 1.0 - 5e-5]]).repeat(2000, 1)
+    assert set(pick_bins(flat).tolist()) == {0, 1, 2}
+    assert set(pick_bins(flat, random_if_flat=False).tolist()) == {0}

@@ -11,34 +11,96 @@ from sb3_c2f import CQN
 from sb3_c2f.cqn.policies import CQNCritic, gather_bins
 
 
-def random_critic(dueling=True) -> CQNCritic:
+def random_critic(dueling=True, shared_dueling_body=False, trunk_dim=4) -> CQNCritic:
     th.manual_seed(0)
-    critic = CQNCritic(6, 2, 3, 5, 7, [16, 16], dueling=dueling)
+    critic = CQNCritic([6], trunk_dim, 2, 3, 5, 7, [16, 16], dueling=dueling, shared_dueling_body=shared_dueling_body)
     for p in critic.parameters():
         p.data.normal_()
     return critic
 
 
-def test_folded_dueling_head_equals_v_plus_a_minus_mean():
+def stream_hidden(stream, feats, prev, one_hot):
+    """The stream's MLP on ``[own trunk(features), centroids, level one-hot]``, written out."""
+    t = stream.trunks(feats)
+    return stream.body(th.cat([t.unsqueeze(1).expand(4, 3, t.shape[1]), prev, one_hot], dim=-1))
+
+
+def test_two_dueling_streams_each_with_own_trunks():
     critic = random_critic()
+    assert critic.value_stream is not None
+    assert critic.value_stream.trunks is not critic.advantage_stream.trunks
     feats, prev = th.randn(4, 6), th.rand(4, 3, 2) * 2 - 1
-    out = critic(feats, prev, slice(None))
     one_hot = th.eye(3).expand(4, 3, 3)
-    h = critic.body(th.cat([feats.unsqueeze(1).expand(4, 3, 6), prev, one_hot], dim=-1))
+    out = critic(critic.embed(feats), prev, slice(None))
+    adv = critic.advantage(stream_hidden(critic.advantage_stream, feats, prev, one_hot)).view(4, 3, 2, 5, 7)
+    value = critic.value(stream_hidden(critic.value_stream, feats, prev, one_hot)).view(4, 3, 2, 1, 7)
+    th.testing.assert_close(out, value + adv - adv.mean(dim=3, keepdim=True))
+
+
+def test_shared_dueling_body_folded_head_equals_v_plus_a_minus_mean():
+    critic = random_critic(shared_dueling_body=True)
+    assert critic.value_stream is None
+    feats, prev = th.randn(4, 6), th.rand(4, 3, 2) * 2 - 1
+    one_hot = th.eye(3).expand(4, 3, 3)
+    h = stream_hidden(critic.advantage_stream, feats, prev, one_hot)
     adv = critic.advantage(h).view(4, 3, 2, 5, 7)
     value = critic.value(h).view(4, 3, 2, 1, 7)
     expected = value + adv - adv.mean(dim=3, keepdim=True)
-    assert th.allclose(out, expected, atol=1e-4)  # few rows: dueling applied to the outputs
-    folded = critic(feats, prev, slice(None), critic.head_parameters())
+    embedded = critic.embed(feats)
+    assert th.allclose(critic(embedded, prev, slice(None)), expected, atol=1e-4)  # few rows: on the outputs
+    folded = critic(embedded, prev, slice(None), critic.head_parameters())
     assert th.allclose(folded, expected, atol=1e-4)  # batches: dueling folded into the head weights
     plain = random_critic(dueling=False)
-    assert th.allclose(
-        plain(feats, prev, slice(None)),
-        plain.advantage(plain.body(th.cat([feats.unsqueeze(1).expand(4, 3, 6), prev, one_hot], -1))).view(
-            4, 3, 2, 5, 7
-        ),
-        atol=1e-5,
+    assert plain.value is None and plain.value_stream is None
+    th.testing.assert_close(
+        plain(plain.embed(feats), prev, slice(None)),
+        plain.advantage(stream_hidden(plain.advantage_stream, feats, prev, one_hot)).view(4, 3, 2, 5, 7),
     )
+
+
+def test_target_critic_is_a_whole_copy_and_uses_no_online_parameter():
+    model = make_model(tau=0.25)
+    policy = model.policy
+    online_ids = {id(p) for p in policy.critic.parameters()}
+    assert not online_ids & {id(p) for p in policy.critic_target.parameters()}
+    # The trunks are part of each critic (and of its Polyak average), not of the shared extractor.
+    assert any("trunks" in name for name, _ in policy.critic_target.named_parameters())
+    assert not any("trunk" in name for name, _ in policy.features_extractor.named_parameters())
+    obs = th.as_tensor(np.stack([model.observation_space.sample() for _ in range(5)]))
+    idx = th.randint(0, 5, (5, 3, 2))
+    feats = policy.extract(obs).detach()
+    before = policy.logits(feats, idx, target=True)
+    with th.no_grad():
+        for p in policy.critic.parameters():
+            p.add_(1.0)
+    th.testing.assert_close(policy.logits(feats, idx, target=True), before, rtol=0, atol=0)
+    # And the autograd graph of a target pass reaches no parameter at all.
+    policy.features_extractor.requires_grad_(True)
+    assert not policy.logits(feats, idx, target=True).requires_grad
+
+
+def test_deterministic_action_of_an_untrained_critic_breaks_exact_ties_uniformly():
+    model = CQN("MlpPolicy", "C2F/FineReach-v0", **{**TINY, "seed": 0})  # zero heads: every bin ties
+    obs = np.zeros((400, *model.observation_space.shape), dtype=np.float32)
+    th.manual_seed(1)
+    actions, _ = model.predict(obs, deterministic=True)
+    first_level_bins = model.policy.c2f.encode(th.as_tensor(model.policy.scale_action(actions)))[:, 0]
+    counts = th.bincount(first_level_bins.reshape(-1), minlength=5)
+    assert counts.min() > 100  # ~160 of 800 per bin, not all bin 0 (an extreme action)
+    th.manual_seed(1)
+    again, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(actions, again)  # seeded
+
+
+def test_stochastic_ties_follow_the_authors_flat_rule():
+    from sb3_c2f.common.c2f import pick_bins
+
+    th.manual_seed(0)
+    scores = th.tensor([[0.0, 5e-5, 2e-5, 0.0, 9e-5]]).expand(2000, 5)  # all within 1e-4: uniform
+    assert th.bincount(pick_bins(scores, random_if_flat=True), minlength=5).min() > 300
+    assert th.equal(pick_bins(scores, random_if_flat=False), th.full((2000,), 4))  # unique max
+    near = th.tensor([[1.0, 1.0 - 5e-5, 0.0, 0.0, 0.0]]).expand(2000, 5)  # not flat: argmax only
+    assert th.equal(pick_bins(near, random_if_flat=True), th.zeros(2000, dtype=th.long))
 
 
 def make_model(**kwargs) -> CQN:
@@ -52,7 +114,7 @@ def test_teacher_forced_levels_match_the_acting_loop():
     model = make_model()
     policy = model.policy
     feats = policy.extract(th.as_tensor(np.stack([model.observation_space.sample() for _ in range(6)])))
-    idx = policy.zoom_in(feats, random_ties=False)
+    idx = policy.zoom_in(feats, random_if_flat=False)
     q_all = policy.q_from_logits(policy.logits(feats, idx))  # [N, L, D, B]
     # Greedy zoom-in picks the argmax at every level of the teacher-forced pass on its own choice.
     assert th.equal(q_all.argmax(-1), idx)
@@ -81,6 +143,37 @@ def test_bc_loss_zero_without_demo_rows_and_positive_with():
     assert model._bc_loss(logits, idx, th.ones(4, dtype=th.bool)).item() == 0.0
 
 
+def test_bc_loss_normalisation_matches_the_authors_formula():
+    """Authors: per demo row the mean over (levels, dims, all B bins) of the margin and FOSD terms,
+    the demo bin contributing m and 0, summed over demo rows and divided by their number."""
+    model = make_model()
+    g = th.Generator().manual_seed(0)
+    logits = th.randn(5, 3, 2, 5, 51, generator=g)
+    idx = th.randint(0, 5, (5, 3, 2), generator=g)
+    is_demo = th.tensor([False, True, False, True, True])  # demo rows anywhere in the batch
+    m, support = model.bc_margin, model.policy.support
+    probs = F.softmax(logits, dim=-1)
+    q = (probs * support).sum(-1)  # [N, L, D, B]
+    cdf = probs.cumsum(-1)
+    margin = th.zeros(5, 3, 2, 5)
+    fosd = th.zeros(5, 3, 2, 5)
+    for n in range(5):
+        for lv in range(3):
+            for d in range(2):
+                a = idx[n, lv, d]
+                for b in range(5):
+                    margin[n, lv, d, b] = th.relu(m - (q[n, lv, d, a] - q[n, lv, d, b]))  # m on b == a
+                    fosd[n, lv, d, b] = th.relu(cdf[n, lv, d, a] - cdf[n, lv, d, b]).sum()
+    per_row = margin.mean(dim=(1, 2, 3)) + fosd.mean(dim=(1, 2, 3))
+    expected = (per_row * is_demo).sum() / is_demo.sum()
+    th.testing.assert_close(model._bc_loss(logits, idx, is_demo), expected)
+    # The first version: mean over the B - 1 other bins only.
+    model.loss_normalization = "mean"
+    other = th.ones(5, 3, 2, 5, dtype=th.bool).scatter(-1, idx.unsqueeze(-1), False)
+    legacy = ((margin * other).sum(dim=(1, 2, 3)) + (fosd * other).sum(dim=(1, 2, 3))) / (3 * 2 * 4)
+    th.testing.assert_close(model._bc_loss(logits, idx, is_demo), (legacy * is_demo).sum() / is_demo.sum())
+
+
 def test_update_moves_target_by_polyak_and_logs(tmp_path):
     model = make_model(tau=0.5)
     model.set_logger(configure(str(tmp_path), ["csv"]))
@@ -99,6 +192,8 @@ def test_ablations_build_and_train():
     for kwargs in (
         {"distributional": False, "bc_loss": "margin"},
         {"dueling": False},
+        {"shared_dueling_body": True},
+        {"loss_normalization": "mean", "n_steps": 3},
         {"act_with": "online", "bc_loss": "fosd"},
         {"levels": 1, "bins": 7},
         {"mixed_precision": True},

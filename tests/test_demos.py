@@ -62,6 +62,41 @@ def test_observation_matching_transposes_images_and_names_mismatches():
         match_observations({"other": hwc}, dict_space)
 
 
+def test_observation_matching_with_frame_stacks():
+    stacked = spaces.Box(0, 255, shape=(9, 16, 16), dtype=np.uint8)  # 3 frames, channel first (VecTransposeImage)
+    frames = (np.arange(4 * 16 * 16 * 3) % 256).astype(np.uint8).reshape(4, 16, 16, 3)
+    # Single frames (the Minari layout) stay single frames, transposed channel-first.
+    np.testing.assert_array_equal(match_observations(frames, stacked, frame_stack=3), frames.transpose(0, 3, 1, 2))
+    assert match_observations(np.zeros((4, 3, 16, 16)), stacked, frame_stack=3).dtype == np.uint8
+    # Stacks pass as stacks.
+    assert match_observations(np.zeros((4, 16, 16, 9), dtype=np.uint8), stacked, frame_stack=3).shape == (4, 9, 16, 16)
+    vector = spaces.Dict({"proprio": spaces.Box(-1.0, 1.0, shape=(12,))})
+    assert match_observations({"proprio": np.zeros((4, 4))}, vector, frame_stack=3)["proprio"].shape == (4, 4)
+    with pytest.raises(ValueError, match=r"key 'proprio' have shape \(5,\).*\(12,\) \(3 stacked frames\) or \(4,\)"):
+        match_observations({"proprio": np.zeros((4, 5))}, vector, frame_stack=3)
+
+
+def test_one_episode_type_for_both_packages():
+    import subprocess
+    import sys
+
+    import c2f_envs.demos
+    import c2f_envs.episodes
+    import sb3_c2f.common.demos as demos
+
+    assert demos.Episode is c2f_envs.episodes.Episode is c2f_envs.demos.Episode
+    assert demos.EpisodeRecorder is c2f_envs.episodes.EpisodeRecorder is toy.EpisodeRecorder
+    rec = demos.EpisodeRecorder(np.zeros(2), seed=3)
+    rec.add(np.ones(2), np.zeros(1), 1.0, True, False, {"is_success": True})
+    ep = rec.episode()
+    validate_episode(ep)
+    assert ep["seed"] == 3 and is_successful(ep) and set(ep) == set(demos.Episode.__annotations__)
+    # The envs package stays import-light: no torch, no simulator.
+    code = "import sys, c2f_envs, c2f_envs.episodes; print(sorted({'torch', 'mujoco', 'metaworld'} & set(sys.modules)))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
 def test_check_actions_bounds():
     space = spaces.Box(-1.0, 1.0, shape=(2,))
     assert check_actions(np.full((3, 2), 1.0005), space).max() == 1.0

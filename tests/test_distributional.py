@@ -1,8 +1,11 @@
-"""Exact checks of the C51 support and projection."""
+"""Exact checks of the C51 support and projection, and of the floored logsumexp."""
 
+import math
+
+import pytest
 import torch as th
 
-from sb3_c2f.common.distributional import expectation, make_support, project
+from sb3_c2f.common.distributional import LOGSUMEXP_FLOOR, expectation, floored_logsumexp, make_support, project
 
 
 def test_projection_conserves_mass():
@@ -33,3 +36,33 @@ def test_projection_splits_between_neighbours_and_keeps_mean():
     out = project(th.tensor([[0, 0, 1.0, 0, 0]]), support, th.tensor([0.2]), th.ones(1))
     assert th.allclose(out, th.tensor([[0, 0, 0.6, 0.4, 0]]))
     assert th.allclose(expectation(out, support), th.tensor([0.2]))
+
+
+def _subnormal(x: th.Tensor) -> th.Tensor:
+    """Mask of subnormal (denormal) entries: non-zero and smaller in magnitude than the smallest normal."""
+    return (x != 0) & (x.abs() < th.finfo(x.dtype).tiny)
+
+
+@pytest.mark.parametrize("dtype", [th.float32, th.float64])
+def test_floored_logsumexp_is_logsumexp_without_subnormals(dtype):
+    g = th.Generator().manual_seed(0)
+    # Scores as ARSQ forms them at alpha = 0.001: a spread of 0.2 is a spread of 200 in u / alpha.
+    x = (0.1 * th.randn(64, 3, 5, generator=g, dtype=dtype) / 0.001).requires_grad_(True)
+    upstream = 1e-4 * th.randn(64, 3, generator=g, dtype=dtype)
+    plain = th.logsumexp(x, dim=-1)
+    floored = floored_logsumexp(x, dim=-1)
+    assert th.equal(floored, plain)
+    (grad_plain,) = th.autograd.grad(plain, x, upstream)
+    (grad_floored,) = th.autograd.grad(floored, x, upstream)
+    # The plain gradient holds subnormals at this spread (the mechanism of issue 15); the floored one
+    # does not and differs from it only by entries smaller than exp(-LOGSUMEXP_FLOOR) times the upstream.
+    if dtype == th.float32:
+        assert _subnormal(grad_plain).any()
+    assert not _subnormal(grad_floored).any()
+    bound = math.exp(-LOGSUMEXP_FLOOR) * upstream.abs().max()
+    assert (grad_floored - grad_plain).abs().max() <= bound
+    # Floored entries get exactly no gradient; the others the softmax weight.
+    far = x.detach() < x.detach().amax(-1, keepdim=True) - LOGSUMEXP_FLOOR
+    assert far.any() and th.all(grad_floored[far] == 0)
+    keepdim = floored_logsumexp(x, dim=-1, keepdim=True)
+    assert keepdim.shape == (64, 3, 1) and th.equal(keepdim.squeeze(-1), plain)

@@ -1,11 +1,22 @@
-"""Networks: shapes, random-shift augmentation, bias-free MLP."""
+"""Networks: shapes, random-shift augmentation, bias-free MLP, the authors' encoder and trunks."""
+
+import itertools
 
 import numpy as np
+import pytest
 import torch as th
 from gymnasium import spaces
 from torch import nn
 
-from sb3_c2f.common.networks import C2FFeaturesExtractor, augment_observations, mlp, random_shift
+from sb3_c2f.common.networks import (
+    C2FFeaturesExtractor,
+    CameraEncoder,
+    ChannelLayerNorm,
+    Trunks,
+    augment_observations,
+    mlp,
+    random_shift,
+)
 
 
 def test_random_shift_is_an_integer_crop_of_the_padded_image():
@@ -32,14 +43,48 @@ def test_mlp_is_bias_free_with_layer_norm():
     assert sum(isinstance(m, nn.LayerNorm) for m in net) == 2
 
 
-def test_features_extractor_box_image_and_dict():
+def test_features_extractor_is_the_encoder_and_trunks_belong_to_the_networks():
     state = spaces.Box(-1, 1, shape=(5,), dtype=np.float32)
-    assert C2FFeaturesExtractor(state, trunk_dim=8)(th.zeros(2, 5)).shape == (2, 8)
+    ext = C2FFeaturesExtractor(state)
+    assert ext(th.ones(2, 5)).shape == (2, 5) and ext.part_dims == [5]  # the state itself
     image = spaces.Box(0, 255, shape=(3, 36, 36), dtype=np.uint8)
-    ext = C2FFeaturesExtractor(image, trunk_dim=8, cnn_channels=(4, 4, 4, 4))
-    assert ext(th.zeros(2, 3, 36, 36)).shape == (2, 8)
+    ext = C2FFeaturesExtractor(image, cnn_channels=(4, 4, 4, 4))
+    assert ext(th.zeros(2, 3, 36, 36)).shape == (2, 4 * 2 * 2)  # 36 -> 18 -> 9 -> 4 -> 2
     both = spaces.Dict({"a": image, "b": image, "s": state})
-    ext = C2FFeaturesExtractor(both, trunk_dim=8, cnn_channels=(4, 4, 4, 4))
+    ext = C2FFeaturesExtractor(both, cnn_channels=(4, 4, 4, 4))
     out = ext({"a": th.zeros(2, 3, 36, 36), "b": th.ones(2, 3, 36, 36), "s": th.zeros(2, 5)})
-    assert out.shape == (2, 24) and ext.features_dim == 24
+    assert out.shape == (2, 16 + 16 + 5) and ext.part_dims == [16, 16, 5]
     assert len(ext.encoders) == 2  # one CNN per camera
+    trunks = Trunks(ext.part_dims, 8)
+    assert trunks(out).shape == (2, 24) and trunks.output_dim == 24
+    assert all(layer[0].bias is None for layer in trunks.layers)  # Linear(no bias) -> LayerNorm -> Tanh
+    assert Trunks(ext.part_dims, None)(out) is out
+
+
+def test_channel_layer_norm_normalises_each_pixel_over_channels():
+    th.manual_seed(0)
+    norm = ChannelLayerNorm(6)
+    with th.no_grad():
+        norm.weight.normal_()
+        norm.bias.normal_()
+    x = th.randn(3, 6, 5, 7)
+    expected = th.empty_like(x)
+    for n, h, w in itertools.product(range(3), range(5), range(7)):
+        v = x[n, :, h, w]
+        expected[n, :, h, w] = (v - v.mean()) / th.sqrt(v.var(unbiased=False) + norm.eps) * norm.weight + norm.bias
+    th.testing.assert_close(norm(x), expected)
+    th.testing.assert_close(norm(x.contiguous(memory_format=th.channels_last)), expected)
+
+
+def test_camera_encoder_centres_images_and_uses_orthogonal_init():
+    enc = CameraEncoder(3, (36, 36), channels=(8, 8, 8, 8))
+    conv = enc.net[0]
+    w = conv.weight.detach().flatten(1)  # [8, 48]: orthogonal rows
+    th.testing.assert_close(w @ w.t(), th.eye(8), atol=1e-5, rtol=0)
+    assert isinstance(enc.net[1], ChannelLayerNorm)
+    x = th.rand(2, 3, 36, 36)  # SB3 gives [0, 1]; the authors' encoder sees [-0.5, 0.5]
+    th.testing.assert_close(enc(x), enc.net(x - 0.5).flatten(1))
+    legacy = CameraEncoder(3, (36, 36), channels=(8, 8, 8, 8), norm="group", center=False)
+    assert isinstance(legacy.net[1], th.nn.GroupNorm) and legacy.output_dim == enc.output_dim
+    with pytest.raises(ValueError, match="norm"):
+        CameraEncoder(3, (36, 36), norm="batch")

@@ -1,6 +1,5 @@
 """rl-zoo3 integration: the zoo's CLI trains CQN from zoo_configs/ and writes its usual log layout."""
 
-import inspect
 import os
 import subprocess
 import sys
@@ -12,14 +11,16 @@ import torch as th
 import yaml
 
 from sb3_c2f import ARSQ, CQN
+from sb3_c2f.benchmark.algos import init_params
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.mark.parametrize("algo", [CQN, ARSQ])
 def test_zoo_configs_are_valid_yaml_with_known_keys(algo):
-    params = set(inspect.signature(algo.__init__).parameters)
+    params = set(init_params(algo))  # follows **kwargs into the shared base class
     zoo_keys = {"n_timesteps", "policy", "n_envs", "normalize", "frame_stack", "env_wrapper", "callback", "env_kwargs"}
+    zoo_keys.add("demo_action_scaling")  # this project's key: the runner and sb3_c2f.zoo wrap the env
     config = yaml.safe_load((ROOT / "zoo_configs" / f"{algo.__name__.lower()}.yml").read_text())
     for env_id, hyperparams in config.items():
         unknown = set(hyperparams) - params - zoo_keys

@@ -3,12 +3,17 @@
 Episodes use the Minari layout: a dict with ``observations`` (``T + 1`` rows; for Dict observation
 spaces a dict of arrays), ``actions`` ``[T, act_dim]`` float32, ``rewards`` ``[T]`` float32,
 ``terminations`` / ``truncations`` ``[T]`` bool, ``infos`` (``{"is_success": [T] bool}``) and ``seed``,
-the reset seed that replays the episode: ``env.reset(seed=ep["seed"])`` then ``ep["actions"]`` in order.
+the reset seed that replays the episode: ``env.reset(seed=ep["seed"])`` then ``ep["actions"]`` in order
+(:class:`c2f_envs.episodes.Episode`). Observations are single frames, also for ``frame_stack=K``.
 
-Hand-space (``ee_delta``) demos come from Meta-World's scripted policies run in the env itself.
-Joint-space (``joint_delta``) demos replay the joint trajectory of that expert, run on a hand-space copy
-of the task from the same reset seed, as joint targets of the joint-delta env; only replays that succeed
-in the joint-delta env are kept.
+Meta-World: hand-space (``ee_delta``) demos come from Meta-World's scripted policies run in the env
+itself. Joint-space (``joint_delta``) demos replay the joint trajectory of that expert, run on a hand-space
+copy of the task from the same reset seed, as joint targets of the joint-delta env; only replays that
+succeed in the joint-delta env are kept.
+
+robosuite (which ships no experts): task-space phase scripts turned into actions of the env's control
+mode by differential IK (``joint_delta``) or as OSC deltas (``ee_delta``), see
+:mod:`c2f_envs.demos.robosuite`.
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-Episode = dict[str, Any]
+from c2f_envs.episodes import Episode, EpisodeRecorder
 
 
 class DemoGenerationError(RuntimeError):
@@ -32,44 +37,6 @@ def _expert(mw_name: str) -> Callable[[np.ndarray], np.ndarray]:
 
     policy_cls: Any = ENV_POLICY_MAP[mw_name]
     return policy_cls().get_action
-
-
-def _stack_observations(observations: list[Any]) -> np.ndarray | dict[str, np.ndarray]:
-    if isinstance(observations[0], dict):
-        return {key: np.stack([o[key] for o in observations]) for key in observations[0]}
-    return np.stack(observations)
-
-
-class EpisodeRecorder:
-    """Collects one episode's transitions in the Minari layout."""
-
-    def __init__(self, first_obs: Any, seed: int) -> None:
-        self.seed = seed
-        self.observations = [first_obs]
-        self.actions: list[np.ndarray] = []
-        self.rewards: list[float] = []
-        self.terminations: list[bool] = []
-        self.truncations: list[bool] = []
-        self.successes: list[bool] = []
-
-    def add(self, obs: Any, action: np.ndarray, reward: float, terminated: bool, truncated: bool, info: dict) -> None:
-        self.observations.append(obs)
-        self.actions.append(np.asarray(action, dtype=np.float32))
-        self.rewards.append(float(reward))
-        self.terminations.append(bool(terminated))
-        self.truncations.append(bool(truncated))
-        self.successes.append(bool(info.get("is_success", False)))
-
-    def episode(self) -> Episode:
-        return {
-            "observations": _stack_observations(self.observations),
-            "actions": np.stack(self.actions).astype(np.float32),
-            "rewards": np.asarray(self.rewards, dtype=np.float32),
-            "terminations": np.asarray(self.terminations, dtype=bool),
-            "truncations": np.asarray(self.truncations, dtype=bool),
-            "infos": {"is_success": np.asarray(self.successes, dtype=bool)},
-            "seed": int(self.seed),
-        }
 
 
 #: Replay settings tried in turn for a joint-delta demo: (lookahead steps, integral gain). The lookahead
@@ -186,6 +153,17 @@ def _time_limit(env: gym.Env) -> int:
     return int(spec.max_episode_steps)
 
 
+def _planner(env_id: str, base: Any, limit: int) -> Any:
+    """The scripted planner of ``env_id``'s suite (both have ``plan(seed)`` and ``close()``)."""
+    from c2f_envs.tasks import RS_TASKS
+
+    if env_id in RS_TASKS:
+        from c2f_envs.demos.robosuite import RobosuitePlanner
+
+        return RobosuitePlanner(base, limit)
+    return ScriptedPlanner(base, limit)
+
+
 def generate_demos(
     env_id: str,
     n_episodes: int,
@@ -204,7 +182,10 @@ def generate_demos(
     :param n_episodes: number of successful episodes to return.
     :param seed: first reset seed.
     :param max_attempts: bound on the number of episodes tried.
-    :param make_kwargs: options of the env (see :class:`c2f_envs.metaworld_env.MetaWorldC2FEnv`).
+    :param make_kwargs: options of the env (see :class:`c2f_envs.metaworld_env.MetaWorldC2FEnv` and
+        :class:`c2f_envs.robosuite_env.RobosuiteC2FEnv`). A
+        ``frame_stack`` option is ignored: episodes in the Minari layout keep single frames, and the
+        replay buffer rebuilds the stacks of any ``K`` from them.
     :return: the episodes, each a dict in the Minari layout with its reset ``seed``.
     :raises DemoGenerationError: when fewer than ``n_episodes`` succeed within ``max_attempts``.
     """
@@ -215,9 +196,10 @@ def generate_demos(
     if n_episodes < 0:
         raise ValueError(f"n_episodes must be >= 0, got {n_episodes}")
     attempts = 2 * n_episodes + 10 if max_attempts is None else int(max_attempts)
+    make_kwargs.pop("frame_stack", None)  # recorded as single frames, whatever K the learner stacks
     env = gym.make(env_id, **make_kwargs)
     base: Any = env.unwrapped
-    planner = ScriptedPlanner(base, _time_limit(env))
+    planner = _planner(env_id, base, _time_limit(env))
     episodes: list[Episode] = []
     tried = 0
     try:

@@ -5,10 +5,12 @@ Usage::
     python -m c2f_envs.demos --env C2F/MW-drawer-open-v3 --episodes 10 --out demos/
     python -m c2f_envs.demos --env C2F/MW-pick-place-v3 --episodes 5 --obs pixels+state \\
         --cameras corner topview --out demos/
+    python -m c2f_envs.demos --env C2F/RS-Lift-v0 --episodes 10 --out demos/
 
 Writes ``OUT/<task>_<control>_<obs>.npz`` with ``sb3_c2f.common.demos.save_episodes`` (the project's
 format) and, when ``minari`` is installed (``pip install "sb3-c2f[datasets]"``), a Minari dataset
-``c2f/<task>-<control>-<obs>-v0`` under ``OUT/minari``.
+``c2f/<task>-<control>-<obs>-v0`` under ``OUT/minari``. Observations are single frames: the replay buffer
+rebuilds the stacks of an env made with ``frame_stack=K`` from them, for any ``K``.
 """
 
 from __future__ import annotations
@@ -19,12 +21,19 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from c2f_envs.demos import Episode, generate_demos
+from c2f_envs.demos import generate_demos
+from c2f_envs.episodes import Episode
 
 
 def _dataset_stem(env_id: str, control: str, obs: str) -> str:
-    task = env_id.split("/")[-1].removeprefix("MW-")
+    task = env_id.split("/")[-1].removeprefix("MW-").removeprefix("RS-")
     return f"{task}_{control}_{obs.replace('+', '-')}"
+
+
+def _expert_name(env_id: str) -> str:
+    from c2f_envs.tasks import RS_TASKS
+
+    return "c2f_envs robosuite scripted expert" if env_id in RS_TASKS else "Meta-World scripted policy"
 
 
 def write_minari(out: Path, dataset_id: str, env_id: str, episodes: list[Episode], make_kwargs: dict) -> Path:
@@ -53,7 +62,7 @@ def write_minari(out: Path, dataset_id: str, env_id: str, episodes: list[Episode
             dataset_id=dataset_id,
             buffer=buffer,
             env=env,
-            algorithm_name="Meta-World scripted policy (c2f_envs.generate_demos)",
+            algorithm_name=f"{_expert_name(env_id)} (c2f_envs.generate_demos)",
             description=f"{len(episodes)} successful scripted episodes of {env_id}; reset seeds "
             f"{[ep['seed'] for ep in episodes]}, options {make_kwargs}",
         )
@@ -70,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="first reset seed (default 0)")
     parser.add_argument("--control", default="joint_delta", choices=["joint_delta", "ee_delta"])
     parser.add_argument("--obs", default="state", choices=["state", "pixels", "pixels+state"])
-    parser.add_argument("--cameras", nargs="+", default=["corner"])
+    parser.add_argument("--cameras", nargs="+", default=None, help="default: the env's (corner / agentview)")
     parser.add_argument("--image-size", type=int, default=84)
     parser.add_argument("--max-attempts", type=int, default=None)
     parser.add_argument("--no-minari", action="store_true", help="skip the Minari dataset even if minari is installed")
@@ -80,7 +89,9 @@ def main(argv: list[str] | None = None) -> int:
 
     make_kwargs: dict[str, Any] = {"control": args.control, "obs": args.obs}
     if args.obs != "state":
-        make_kwargs.update(cameras=args.cameras, image_size=args.image_size)
+        make_kwargs["image_size"] = args.image_size
+        if args.cameras is not None:
+            make_kwargs["cameras"] = args.cameras
     episodes = generate_demos(args.env, args.episodes, seed=args.seed, max_attempts=args.max_attempts, **make_kwargs)
 
     # The on-disk format belongs to the algorithm package; imported here so that c2f_envs never needs it.

@@ -10,17 +10,15 @@ from __future__ import annotations
 from typing import Any, ClassVar, TypeVar
 
 import torch as th
-from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.torch_layers import FlattenExtractor
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.utils import polyak_update
 from torch import nn
-from torch.nn import functional as F
 
 from sb3_c2f.arsq.policies import AdvantageEnsemble, ARSQPolicy, CnnPolicy, MlpPolicy, MultiInputPolicy, ValueEnsemble
 from sb3_c2f.common.buffers import DemoReplayBufferSamples
-from sb3_c2f.common.demos import DemoSource
+from sb3_c2f.common.distributional import LOGSUMEXP_FLOOR
 from sb3_c2f.common.losses import logsumexp_margin_loss, margin_loss
 from sb3_c2f.common.off_policy import C2FOffPolicyAlgorithm
 
@@ -34,61 +32,42 @@ class ARSQ(C2FOffPolicyAlgorithm):
 
     Actions are coarse-to-fine bin indices chosen position by position, ``L * D`` positions
     (level, dimension), levels outer and dimensions inner. Two soft value networks ``V_i`` and
-    two advantage networks ``A_i`` (a shared backbone with one head per position) give
-    ``Q_i(s, a) = V_i(s) + sum_p A_i,p``, with each head normalised so that
-    ``sum_bins exp(A / alpha) = 1`` (theorem 4.3). Loss on 50/50 online/demo batches::
+    two advantage networks ``A_i`` (a shared backbone with one head per position), each with its
+    own feature trunks, give ``Q_i(s, a) = V_i(s) + sum_p A_i,p``, with each head normalised so
+    that ``sum_bins exp(A / alpha) = 1`` (theorem 4.3). Loss on 50/50 online/demo batches
+    (``loss_normalization="authors"``, as in the authors' D4RL ``sqar.py``)::
 
-        rl_coef * sum_i 0.5 * (V_i(s) + A_i(s, a) - y)^2,   y = r_n + gamma^n (1 - terminal) min_i V_i'(s')
-        + bc_coef * BC(A_i) on demo rows
+        rl_coef * sum_i mean_rows (V_i(s) + A_i(s, a) - y)^2,   y = r_n + gamma^n (1 - terminal) min_i V_i'(s')
+        + bc_coef * sum_i sum_{demo rows} sum_positions BC_p(A_i) / n_demo
 
-    where ``V_i'`` are EMA targets (eq. 17-18). The paper's equation 18 has the factor 1/2;
-    its weight against BC is ``rl_coef``. Defaults follow the paper's RLBench column (Table 2);
-    :attr:`DENSE_STATE_PRESET` holds its D4RL column for dense-reward state tasks.
+    where ``V_i'`` are EMA targets (eq. 17-18) and ``BC_p`` is the mean over the ``B - 1`` other
+    bins of ``max(A(bin) - A(demo), C_m)`` (margin type). ``"mean"`` is this project's first
+    version: the paper's ``1/2`` on the squared error and BC averaged over positions and summed
+    over bins (its BC:RL weight is ``2 (B - 1) / (L D)`` times the authors'). Every row flagged as
+    a demo by the buffer gets BC. Defaults follow the RLBench column of the paper (Table 2) and
+    the authors' code (1-step returns: an n-step return would drop the intermediate
+    ``-alpha log pi`` terms of the soft target); :attr:`DENSE_STATE_PRESET` holds the D4RL column.
 
     :param policy: ``"MlpPolicy"``, ``"CnnPolicy"``, ``"MultiInputPolicy"`` or a policy class
     :param env: env or env id
     :param learning_rate: learning rate (constant or schedule)
-    :param buffer_size: online store rows
-    :param learning_starts: env steps of uniform (quantised) random actions before learning
-    :param batch_size: online rows per batch
-    :param tau: Polyak coefficient of the EMA targets (value and advantage), applied every update
-    :param gamma: discount
-    :param train_freq: update every ``train_freq`` steps (or ``(n, "episode")``)
-    :param gradient_steps: updates per rollout (-1: one per collected transition)
     :param levels: coarse-to-fine levels ``L``
     :param bins: bins per level ``B``
     :param alpha: soft Q-learning temperature
-    :param n_steps: n-step return length
-    :param weight_decay: optimizer weight decay (AdamW on RLBench)
-    :param demo_batch_size: demo rows per batch
-    :param rl_coef: weight of the TD loss (paper code: 0.1 on RLBench, 1 on D4RL)
-    :param bc_coef: weight ``beta`` of the BC loss
     :param bc_margin: ``C_m`` of the BC loss (paper: -0.01 on RLBench, -1 on D4RL)
-    :param bc_loss: ``"margin"`` (eq. 15: ``sum_{bins != demo} max(A(bin) - A(demo), C_m)``),
-        ``"bc-v"`` (eq. 22: ``max(logsumexp_{bins != demo} A - A(demo), C_m)``) or ``"none"``;
-        averaged over positions and demo rows, summed over the two advantage networks
+    :param bc_loss: ``"margin"`` (eq. 15: ``max(A(bin) - A(demo), C_m)`` on the other bins),
+        ``"bc-v"`` (eq. 22: ``max(logsumexp_{bins != demo} A - A(demo), C_m)``) or ``"none"``
     :param act_with: ``"target"`` (paper, RLBench) or ``"online"`` (D4RL) advantage networks for acting
     :param dims_outer: condition dimensions outer and levels inner (the paper's "Swap" ablation)
-    :param augment_images: random shift of image observations in ``train()``
-    :param demonstrations: episodes, a demo file or ``"minari:<id>"``
-    :param demo_buffer_size: demo store rows (default: ``buffer_size``)
-    :param relabel_successes: copy successful online episodes into the demo store
-    :param max_grad_norm: gradient clipping (None: off)
     :param mixed_precision: run the update's matrix products under bf16 autocast; the head
         outputs are cast to fp32 before the ``alpha``-normalisation and the losses, acting stays
-        fp32. Several times faster on GPUs and on CPUs with AVX512-BF16/AMX, slow on CPUs without
-        them. bf16 keeps about three significant digits of ``u``, and ``u / alpha`` magnifies
+        fp32. bf16 keeps about three significant digits of ``u``, and ``u / alpha`` magnifies
         that rounding by ``1 / alpha`` (1000 at the default): a speed switch, off by default
-    :param replay_buffer_class: replay buffer class (default: the demo-augmented buffer)
-    :param replay_buffer_kwargs: its keyword arguments
-    :param policy_kwargs: policy keyword arguments (``net_arch``, ``activation_fn``,
-        ``layer_norm``, ``optimizer_class``, features extractor, ...)
-    :param stats_window_size: episodes in the rollout statistics
-    :param tensorboard_log: tensorboard log folder
-    :param verbose: verbosity
-    :param seed: random seed
-    :param device: torch device
-    :param _init_setup_model: build the networks at construction
+    :param policy_kwargs: policy keyword arguments (``net_arch``, ``activation_fn``, ``layer_norm``,
+        ``trunk_dim``, the ablations ``dim_conditioning`` / ``backbone`` / ``position_input``, ...;
+        see :class:`~sb3_c2f.arsq.policies.ARSQPolicy`)
+    :param kwargs: the shared arguments of :class:`~sb3_c2f.common.off_policy.C2FOffPolicyAlgorithm`
+        (``buffer_size``, ``batch_size``, ``demonstrations``, ``n_steps``, ``tau``, ``rl_coef``, ...)
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
@@ -117,6 +96,7 @@ class ARSQ(C2FOffPolicyAlgorithm):
             "net_arch": [512, 512, 512],
             "activation_fn": nn.Tanh,
             "layer_norm": False,
+            "trunk_dim": None,
             "optimizer_class": th.optim.Adam,
             "features_extractor_class": FlattenExtractor,
         },
@@ -132,40 +112,16 @@ class ARSQ(C2FOffPolicyAlgorithm):
         policy: str | type[ARSQPolicy],
         env: GymEnv | str | None,
         learning_rate: float | Schedule = 5e-5,
-        buffer_size: int = 1_000_000,
-        learning_starts: int = 100,
-        batch_size: int = 256,
-        tau: float = 0.02,
-        gamma: float = 0.99,
-        train_freq: int | tuple[int, str] = 1,
-        gradient_steps: int = 1,
+        *,
         levels: int = 3,
         bins: int = 5,
         alpha: float = 0.001,
-        n_steps: int = 3,
-        weight_decay: float = 0.1,
-        demo_batch_size: int = 256,
-        rl_coef: float = 0.1,
-        bc_coef: float = 1.0,
         bc_margin: float = -0.01,
         bc_loss: str = "margin",
         act_with: str = "target",
         dims_outer: bool = False,
-        augment_images: bool = True,
-        demonstrations: DemoSource | None = None,
-        demo_buffer_size: int | None = None,
-        relabel_successes: bool = True,
-        max_grad_norm: float | None = None,
-        mixed_precision: bool = False,
-        replay_buffer_class: type[ReplayBuffer] | None = None,
-        replay_buffer_kwargs: dict[str, Any] | None = None,
         policy_kwargs: dict[str, Any] | None = None,
-        stats_window_size: int = 100,
-        tensorboard_log: str | None = None,
-        verbose: int = 0,
-        seed: int | None = None,
-        device: th.device | str = "auto",
-        _init_setup_model: bool = True,
+        **kwargs: Any,
     ) -> None:
         if bc_loss not in BC_LOSSES:
             raise ValueError(f"bc_loss must be one of {BC_LOSSES}, got {bc_loss!r}")
@@ -177,41 +133,9 @@ class ARSQ(C2FOffPolicyAlgorithm):
             "dims_outer": dims_outer,
             **(policy_kwargs or {}),
         }
-        policy_kwargs["optimizer_kwargs"] = {"weight_decay": weight_decay, **policy_kwargs.get("optimizer_kwargs", {})}
         super().__init__(
-            policy,
-            env,
-            learning_rate,
-            buffer_size=buffer_size,
-            learning_starts=learning_starts,
-            batch_size=batch_size,
-            tau=tau,
-            gamma=gamma,
-            train_freq=train_freq,
-            gradient_steps=gradient_steps,
-            demonstrations=demonstrations,
-            demo_batch_size=demo_batch_size,
-            demo_buffer_size=demo_buffer_size,
-            n_steps=n_steps,
-            relabel_successes=relabel_successes,
-            rl_coef=rl_coef,
-            bc_coef=bc_coef,
-            bc_margin=bc_margin,
-            bc_loss=bc_loss,
-            augment_images=augment_images,
-            max_grad_norm=max_grad_norm,
-            mixed_precision=mixed_precision,
-            replay_buffer_class=replay_buffer_class,
-            replay_buffer_kwargs=replay_buffer_kwargs,
-            policy_kwargs=policy_kwargs,
-            stats_window_size=stats_window_size,
-            tensorboard_log=tensorboard_log,
-            verbose=verbose,
-            seed=seed,
-            device=device,
+            policy, env, learning_rate, bc_margin=bc_margin, bc_loss=bc_loss, policy_kwargs=policy_kwargs, **kwargs
         )
-        if _init_setup_model:
-            self._setup_model()
 
     @classmethod
     def dense_state(
@@ -243,7 +167,9 @@ class ARSQ(C2FOffPolicyAlgorithm):
             value = policy.values(features)
         target = data.rewards.view(-1) + (data.discounts * (1.0 - data.dones)).view(-1) * next_value
         q = value + policy.taken_advantages(adv, act_idx).sum(dim=1)  # [E, N]
-        rl_loss = 0.5 * (q - target.unsqueeze(0)).pow(2).mean(dim=1).sum()
+        # Authors: mean squared error per network pair; the paper's eq. 18 (and "mean") has a factor 1/2.
+        td_scale = 1.0 if self.loss_normalization == "authors" else 0.5
+        rl_loss = td_scale * (q - target.unsqueeze(0)).pow(2).mean(dim=1).sum()
         bc_loss = self._bc_loss(adv, act_idx, data.is_demo)
         loss = self.rl_coef * rl_loss + self.bc_coef * bc_loss
 
@@ -254,8 +180,9 @@ class ARSQ(C2FOffPolicyAlgorithm):
             self.tau,
         )
         with th.no_grad():
-            probs = F.softmax(adv[0].detach() / policy.alpha, dim=-1)
-            entropy = -(probs * th.log(probs.clamp_min(1e-12))).sum(-1).sum(0).mean()
+            # adv / alpha is log pi (normalised heads); floored so that exp() forms no subnormal floats.
+            log_probs = (adv[0].detach() / policy.alpha).clamp_min(-LOGSUMEXP_FLOOR)
+            entropy = -(log_probs.exp() * log_probs).sum(-1).sum(0).mean()
         return {
             "loss": loss.detach(),
             "critic_loss": rl_loss.detach(),
@@ -266,18 +193,28 @@ class ARSQ(C2FOffPolicyAlgorithm):
         }
 
     def _bc_loss(self, adv: th.Tensor, act_idx: th.Tensor, is_demo: th.Tensor) -> th.Tensor:
-        """BC on demo rows (eq. 15 or 22): mean over demo rows and positions, summed over the two networks."""
-        n_demo = int(is_demo.sum())
-        if self.bc_loss == "none" or n_demo == 0:
+        """BC on every row flagged as a demo (eq. 15 or 22), summed over the two networks.
+
+        ``"authors"``: per demo row the sum over positions of the per-position term (for
+        ``"margin"`` the mean over the other bins), averaged over demo rows. ``"mean"``: the
+        mean over positions and demo rows of the per-position term (for ``"margin"`` summed
+        over the other bins).
+        """
+        demo_rows = is_demo.nonzero().squeeze(1)
+        if self.bc_loss == "none" or demo_rows.numel() == 0:
             return adv.new_zeros(())
-        demo_adv = adv[:, :, is_demo]  # [E, P, M, B]
-        demo_bins = self.policy.position_bins(act_idx[is_demo]).unsqueeze(0).expand(demo_adv.shape[0], -1, -1)
+        demo_adv = adv.index_select(2, demo_rows)  # [E, P, M, B]
+        demo_idx = act_idx.index_select(0, demo_rows)
+        demo_bins = self.policy.position_bins(demo_idx).unsqueeze(0).expand(demo_adv.shape[0], -1, -1)
+        authors = self.loss_normalization == "authors"
         if self.bc_loss == "margin":
             # max(A(bin) - A(demo), C_m) = relu(-C_m - (A(demo) - A(bin))) + C_m on each non-demo bin.
-            hinge = margin_loss(demo_adv, demo_bins, -self.bc_margin).sum(-1)
-            per_pos = hinge + self.bc_margin * (self.policy.bins - 1)
+            hinge = margin_loss(demo_adv, demo_bins, -self.bc_margin).sum(-1) + self.bc_margin * (self.policy.bins - 1)
+            per_pos = hinge / (self.policy.bins - 1) if authors else hinge
         else:
             per_pos = logsumexp_margin_loss(demo_adv, demo_bins, self.bc_margin)
+        if authors:
+            return per_pos.sum(dim=1).mean(dim=1).sum()  # sum over positions, mean over demo rows
         return per_pos.mean(dim=(1, 2)).sum()
 
     def _excluded_save_params(self) -> list[str]:

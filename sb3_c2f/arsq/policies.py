@@ -6,7 +6,8 @@ Auto-Regressive Soft Q-Network" (ARSQ, ICML 2025), sections 4.2-4.3, appendix B.
 The two value networks (and the two advantage networks) are held as one two-member
 *ensemble* each: separate parameters, but evaluated by batched matrix products, so that the
 pair costs one set of kernel launches instead of two. That matters most when acting, which
-runs one small forward pass per (level, dimension) position.
+runs one small forward pass per (level, dimension) position. Each member owns its feature
+trunks, as in the authors' code; only the camera encoder is shared (and online).
 """
 
 from __future__ import annotations
@@ -20,7 +21,9 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
 from torch.nn import functional as F
 
-from sb3_c2f.common.networks import C2FFeaturesExtractor
+from sb3_c2f.common.c2f import pick_bins
+from sb3_c2f.common.distributional import floored_logsumexp
+from sb3_c2f.common.networks import C2FFeaturesExtractor, part_dims_of
 from sb3_c2f.common.policies import C2FPolicy
 
 
@@ -35,6 +38,44 @@ def _orthogonal_(weight: th.Tensor) -> None:
 def _at_least_fp32(x: th.Tensor) -> th.Tensor:
     """``x`` in fp32 when it came out of a bf16 (autocast) product; fp64 stays fp64."""
     return x.to(th.promote_types(x.dtype, th.float32))
+
+
+def _choose(scores: th.Tensor, gumbel: th.Tensor | None) -> th.Tensor:
+    """A sample from ``softmax(scores)`` by Gumbel-max when ``gumbel`` (``log Exp(1)`` noise) is given,
+    else the argmax with exact ties broken uniformly."""
+    return pick_bins(scores, random_if_flat=False) if gumbel is None else (scores - gumbel).argmax(dim=-1)
+
+
+class EnsembleTrunks(nn.Module):
+    """Feature trunks of ``E`` networks: per feature part ``Linear(no bias) -> LayerNorm -> Tanh``,
+    separate weights per member (:class:`~sb3_c2f.common.networks.Trunks`, batched over members).
+
+    :param n_members: ``E``
+    :param part_dims: widths of the parts of the encoder features
+    :param trunk_dim: output width per part, or None for no trunk (the features themselves)
+    """
+
+    def __init__(self, n_members: int, part_dims: list[int], trunk_dim: int | None) -> None:
+        super().__init__()
+        self.n_members, self.part_dims, self.trunk_dim = n_members, list(part_dims), trunk_dim
+        dims = [] if trunk_dim is None else self.part_dims
+        self.weights = nn.ParameterList(nn.Parameter(th.empty(n_members, d, trunk_dim or 0)) for d in dims)
+        for weight in self.weights:
+            _orthogonal_(weight)
+        self.norm_weights = nn.ParameterList(nn.Parameter(th.ones(n_members, 1, trunk_dim or 0)) for _ in dims)
+        self.norm_biases = nn.ParameterList(nn.Parameter(th.zeros(n_members, 1, trunk_dim or 0)) for _ in dims)
+        self.output_dim = sum(self.part_dims) if trunk_dim is None else trunk_dim * len(self.part_dims)
+
+    def forward(self, features: th.Tensor) -> th.Tensor:
+        """``[N, F]`` -> ``[E, N, T]`` (a broadcast view of the features when there is no trunk)."""
+        if self.trunk_dim is None:
+            return features.unsqueeze(0).expand(self.n_members, *features.shape)
+        parts = th.split(features, self.part_dims, dim=-1)
+        out = [
+            th.tanh(th.addcmul(bias, F.layer_norm(th.matmul(part, weight), (self.trunk_dim,)), scale))
+            for part, weight, scale, bias in zip(parts, self.weights, self.norm_weights, self.norm_biases, strict=True)
+        ]
+        return out[0] if len(out) == 1 else th.cat(out, dim=-1)
 
 
 class _EnsembleMLP(nn.Module):
@@ -117,50 +158,80 @@ class _EnsembleMLP(nn.Module):
 
 
 class ValueEnsemble(_EnsembleMLP):
-    """Soft value networks ``V_1 .. V_E``: features ``[N, F]`` -> ``[E, N]``."""
+    """Soft value networks ``V_1 .. V_E``, each with its own trunks: features ``[N, F]`` -> ``[E, N]``.
+
+    :param part_dims: widths of the parts of the encoder features
+    :param trunk_dim: trunk width per part (None: no trunk)
+    :param net_arch: hidden widths
+    :param activation_fn: activation
+    :param layer_norm: LayerNorm after each hidden linear
+    :param n_members: ``E``
+    """
 
     def __init__(
         self,
-        features_dim: int,
+        part_dims: list[int],
+        trunk_dim: int | None,
         net_arch: list[int],
         activation_fn: type[nn.Module] = nn.SiLU,
         layer_norm: bool = True,
         n_members: int = 2,
     ) -> None:
-        super().__init__(n_members, features_dim, net_arch, activation_fn, layer_norm)
+        trunks = EnsembleTrunks(n_members, part_dims, trunk_dim)
+        super().__init__(n_members, trunks.output_dim, net_arch, activation_fn, layer_norm)
+        self.trunks = trunks
         self.head_weight = nn.Parameter(th.zeros(n_members, self.hidden_dim, 1))
         self.head_bias = nn.Parameter(th.zeros(n_members, 1))
 
     def forward(self, features: th.Tensor) -> th.Tensor:
+        embedded = self.trunks(features)
         values = [
-            th.addmm(self.head_bias[e], self.member_body(features @ self.in_weight[e], e), self.head_weight[e])
+            th.addmm(self.head_bias[e], self.member_body(embedded[e] @ self.in_weight[e], e), self.head_weight[e])
             for e in range(self.n_members)
         ]
         return th.cat(values, dim=1).t()
+
+
+#: Backbone sharing of the advantage networks (ARSQ section 5.4, appendix C.3): one backbone for all
+#: positions (ARSQ), one per coarse-to-fine level ("Level Shared") or one per position ("Separate",
+#: as the authors' code builds it: one network per (level, dimension) position).
+BACKBONES = ("shared", "level", "separate")
 
 
 class AdvantageEnsemble(_EnsembleMLP):
     """Dimensional soft advantage networks ``A_1 .. A_E``: one backbone shared by all positions,
     one linear head per (level, dimension) position.
 
-    The input of position ``p`` is ``[features, current centroids (D), one-hot(p) (P)]``. The
-    first layer is linear, so it is applied piecewise: the features part once per observation,
-    the centroid part per position, and the one-hot part is the ``p``-th row of its weight
-    (a learned per-position bias). This is the same function as the concatenated input.
+    The input of position ``p`` is ``[trunk features, current centroids (D)]`` (and ``one-hot(p)``
+    with ``position_input=True``): as in the authors' code, the position enters through which head
+    is read. The first layer is linear, so it is applied piecewise: the features part once per
+    observation, the centroid part per position, and the one-hot part is the ``p``-th row of its
+    weight (a learned per-position bias). This is the same function as the concatenated input.
 
-    :param features_dim: ``F``
+    With ``backbone="level"`` or ``"separate"`` (ablations) there are ``G`` backbones, one per
+    level or per position, each an ensemble of ``E``: member ``g * E + e`` is network ``e`` of group
+    ``g``, with its own trunks.
+
+    :param part_dims: widths of the parts of the encoder features
+    :param trunk_dim: trunk width per part (None: no trunk)
     :param action_dim: ``D``
+    :param levels: ``L``
     :param n_positions: ``P = L * D``
     :param bins: ``B``
     :param net_arch: backbone widths
     :param activation_fn: backbone activation
     :param layer_norm: LayerNorm after each backbone linear
     :param n_members: ``E`` (2: the two advantage networks of ARSQ)
+    :param position_input: add ``one-hot(p)`` to the input (this project's first version)
+    :param group_of_position: ``[P]`` long, the backbone of each position (default: one backbone)
     """
+
+    group_of_position: th.Tensor
 
     def __init__(
         self,
-        features_dim: int,
+        part_dims: list[int],
+        trunk_dim: int | None,
         action_dim: int,
         n_positions: int,
         bins: int,
@@ -168,37 +239,72 @@ class AdvantageEnsemble(_EnsembleMLP):
         activation_fn: type[nn.Module] = nn.SiLU,
         layer_norm: bool = True,
         n_members: int = 2,
+        position_input: bool = False,
+        group_of_position: th.Tensor | None = None,
     ) -> None:
-        super().__init__(n_members, features_dim + action_dim + n_positions, net_arch, activation_fn, layer_norm)
-        self.features_dim, self.action_dim, self.n_positions, self.bins = features_dim, action_dim, n_positions, bins
+        groups = th.zeros(n_positions, dtype=th.long) if group_of_position is None else group_of_position.long()
+        n_groups = int(groups.max()) + 1
+        trunks = EnsembleTrunks(n_members * n_groups, part_dims, trunk_dim)
+        n_pos_inputs = n_positions if position_input else 0
+        super().__init__(
+            n_members * n_groups, trunks.output_dim + action_dim + n_pos_inputs, net_arch, activation_fn, layer_norm
+        )
+        self.trunks = trunks
+        self.n_networks, self.n_groups = n_members, n_groups
+        self.features_dim = trunks.output_dim  # width of the trunk output the backbone reads
+        self.action_dim, self.n_positions, self.bins = action_dim, n_positions, bins
+        self.position_input = position_input
+        self.register_buffer("group_of_position", groups, persistent=False)
+        self._positions_of_group = [th.nonzero(groups == g).view(-1).tolist() for g in range(n_groups)]
         # Zero heads: every bin starts with the same advantage, so acting starts uniformly random.
         self.head_weight = nn.Parameter(th.zeros(n_members, n_positions, self.hidden_dim, bins))
         self.head_bias = nn.Parameter(th.zeros(n_members, n_positions, 1, bins))
 
     def features_part(self, features: th.Tensor) -> th.Tensor:
-        """First-layer contribution of the features, computed once per observation: ``[N, F] -> [E, N, H0]``."""
-        return th.matmul(features, self.in_weight[:, : self.features_dim])
+        """Trunks and first-layer contribution of the features, once per observation: ``[N, F] -> [M, N, H0]``
+        for all ``M = G * E`` members."""
+        if self.trunks.trunk_dim is None:
+            return th.matmul(features, self.in_weight[:, : self.features_dim])  # broadcast over members
+        return th.bmm(self.trunks(features), self.in_weight[:, : self.features_dim])
 
     def forward(self, features_part: th.Tensor, centroids: th.Tensor, positions: th.Tensor) -> th.Tensor:
         """Unnormalised head outputs ``u`` for ``K`` positions of every row.
 
-        :param features_part: ``[E, N, H0]`` from :meth:`features_part`
+        :param features_part: ``[M, N, H0]`` from :meth:`features_part`
         :param centroids: ``[K, N, D]`` current centroids seen at each position
         :param positions: ``[K]`` long, which positions
         :return: ``[E, K, N, B]``
         """
+        if self.n_groups == 1:
+            return self._group_forward(features_part, centroids, positions, 0)
+        # Ablations with several backbones: each group of positions through its own members.
+        wanted = positions.tolist()
+        outs, order = [], []
+        for g, members in enumerate(self._positions_of_group):
+            sel = [i for i, p in enumerate(wanted) if p in members]
+            if sel:
+                index = th.tensor(sel, device=positions.device)
+                outs.append(self._group_forward(features_part, centroids[index], positions[index], g))
+                order += sel
+        inverse = th.empty(len(order), dtype=th.long, device=positions.device)
+        inverse[th.tensor(order, device=positions.device)] = th.arange(len(order), device=positions.device)
+        return th.cat(outs, dim=1).index_select(1, inverse)
+
+    def _group_forward(self, features_part: th.Tensor, centroids: th.Tensor, positions: th.Tensor, g: int) -> th.Tensor:
         k, n, d = centroids.shape
         f, h0 = self.features_dim, features_part.shape[-1]
         centroids = centroids.to(features_part.dtype).reshape(k * n, d)
-        pos_bias = self.in_weight[:, f + d :].index_select(1, positions).unsqueeze(2)  # [E, K, 1, H0]
         heads = self.head_weight.index_select(1, positions)  # [E, K, H, B]
         head_bias = self.head_bias.index_select(1, positions)  # [E, K, 1, B]
         # One member at a time: with K * N rows the fused per-member layer norm beats the batched path.
         out = []
-        for e in range(self.n_members):
-            pre = (centroids @ self.in_weight[e, f : f + d]).view(k, n, h0)
-            pre = pre.add_(features_part[e]).add_(pos_bias[e])  # in place: add needs no saved inputs
-            hidden = self.member_body(pre.view(k * n, h0), e).view(k, n, self.hidden_dim)
+        for e in range(self.n_networks):
+            m = g * self.n_networks + e
+            pre = (centroids @ self.in_weight[m, f : f + d]).view(k, n, h0)
+            pre = pre.add_(features_part[m])  # in place: add needs no saved inputs
+            if self.position_input:
+                pre = pre.add_(self.in_weight[m, f + d :].index_select(0, positions).unsqueeze(1))
+            hidden = self.member_body(pre.view(k * n, h0), m).view(k, n, self.hidden_dim)
             out.append(th.baddbmm(head_bias[e], hidden, heads[e]))  # all position heads: [K, N, H] @ [K, H, B]
         return th.stack(out)
 
@@ -233,6 +339,15 @@ class ARSQPolicy(C2FPolicy):
         same for a few rows as for one, so 1 halves the sequential steps (``benchmarks/arsq_cost.py``
         compares it with 0, the plain position-by-position loop); larger values grow the rows as
         ``B^k`` and were slower than 1 on this project's CPU during development.
+    :param trunk_dim: width of each network's feature trunks (authors: 64; None: no trunk)
+    :param position_input: feed ``one-hot(position)`` to the advantage backbone as well (this
+        project's first version); the authors' network tells positions apart by their heads only
+    :param dim_conditioning: ``False`` is the paper's "w/o Dim Cond." ablation (section 5.4): each
+        level's dimensions see only the previous levels' centroids. With ``levels=1`` and
+        ``bins=B ** L`` it is the "Plain" ablation (no coarse-to-fine, no dimension conditioning)
+    :param backbone: ``"shared"`` (ARSQ), ``"level"`` (the "Level Shared" ablation: one advantage
+        backbone per level) or ``"separate"`` (one per position, as the authors' code builds the
+        "Separate" ablation); the ablations act by one teacher-forced pass per position (slower)
     """
 
     position_levels: th.Tensor
@@ -256,6 +371,10 @@ class ARSQPolicy(C2FPolicy):
         act_with: str = "target",
         dims_outer: bool = False,
         lookahead: int = 1,
+        trunk_dim: int | None = 64,
+        position_input: bool = False,
+        dim_conditioning: bool = True,
+        backbone: str = "shared",
         features_extractor_class: type[C2FFeaturesExtractor] = C2FFeaturesExtractor,
         features_extractor_kwargs: dict[str, Any] | None = None,
         normalize_images: bool = True,
@@ -269,6 +388,7 @@ class ARSQPolicy(C2FPolicy):
             lr_schedule,
             levels=levels,
             bins=bins,
+            trunk_dim=trunk_dim,
             features_extractor_class=features_extractor_class,
             features_extractor_kwargs=features_extractor_kwargs,
             normalize_images=normalize_images,
@@ -286,13 +406,16 @@ class ARSQPolicy(C2FPolicy):
         self.activation_fn, self.layer_norm = activation_fn, layer_norm
         if lookahead < 0:
             raise ValueError(f"lookahead must be >= 0, got {lookahead}")
+        if backbone not in BACKBONES:
+            raise ValueError(f"backbone must be one of {BACKBONES}, got {backbone!r}")
         self.act_with, self.dims_outer, self.lookahead = act_with, dims_outer, lookahead
+        self.position_input, self.dim_conditioning, self.backbone = position_input, dim_conditioning, backbone
         self.n_positions = levels * self.action_dim
         level_of, dim_of = self.c2f.position_order(dims_outer)
         self.register_buffer("position_levels", level_of, persistent=False)
         self.register_buffer("position_dims", dim_of, persistent=False)
         self.register_buffer("positions", th.arange(self.n_positions), persistent=False)
-        self.register_buffer("refined", self.c2f.refined_levels(dims_outer), persistent=False)
+        self.register_buffer("refined", self.c2f.refined_levels(dims_outer, dim_conditioning), persistent=False)
         self._order = list(zip(level_of.tolist(), dim_of.tolist(), strict=True))
         # Centroid shift of a dimension when bin b is chosen at level l: (b - (B - 1) / 2) * 2 / B^(l + 1).
         widths = self.c2f.widths()
@@ -300,9 +423,20 @@ class ARSQPolicy(C2FPolicy):
             "centroid_shift", (th.arange(bins).float() - (bins - 1) / 2.0) * widths.view(-1, 1), persistent=False
         )
 
-        self.value_net = ValueEnsemble(self.features_dim, self.value_net_arch, activation_fn, layer_norm)
+        parts = part_dims_of(self.features_extractor)
+        groups = {"shared": None, "level": level_of, "separate": self.positions}[backbone]
+        self.value_net = ValueEnsemble(parts, trunk_dim, self.value_net_arch, activation_fn, layer_norm)
         self.advantage_net = AdvantageEnsemble(
-            self.features_dim, self.action_dim, self.n_positions, bins, self.net_arch, activation_fn, layer_norm
+            parts,
+            trunk_dim,
+            self.action_dim,
+            self.n_positions,
+            bins,
+            self.net_arch,
+            activation_fn,
+            layer_norm,
+            position_input=position_input,
+            group_of_position=groups,
         )
         self.value_net_target = copy.deepcopy(self.value_net).requires_grad_(False)
         self.advantage_net_target = copy.deepcopy(self.advantage_net).requires_grad_(False)
@@ -311,9 +445,13 @@ class ARSQPolicy(C2FPolicy):
 
     # --- values -------------------------------------------------------------------------------
     def normalize(self, u: th.Tensor) -> th.Tensor:
-        """Dimensional soft advantage (eq. 16): ``u - alpha * logsumexp(u / alpha)`` over bins, in fp32."""
+        """Dimensional soft advantage (eq. 16): ``u - alpha * logsumexp(u / alpha)`` over bins, in fp32.
+
+        The logsumexp is :func:`~sb3_c2f.common.distributional.floored_logsumexp`: at small ``alpha``
+        the plain one makes subnormal gradients that slow every later update on a CPU.
+        """
         u = _at_least_fp32(u)  # under bf16 autocast u comes out of a bf16 matmul
-        return u - self.alpha * th.logsumexp(u / self.alpha, dim=-1, keepdim=True)
+        return u - self.alpha * floored_logsumexp(u / self.alpha, dim=-1, keepdim=True)
 
     def position_bins(self, indices: th.Tensor) -> th.Tensor:
         """Bin chosen at each position: ``[N, L, D] -> [P, N]``."""
@@ -369,17 +507,21 @@ class ARSQPolicy(C2FPolicy):
         the first weight), and each step resolves ``1 + lookahead`` positions with one
         backbone call over the candidate prefixes (see ``lookahead``).
 
+        Exact ties of a deterministic choice (an untrained network) are broken uniformly at random.
+
         :return: bin indices ``[N, L, D]``
         """
         net = self.advantage_net_target if target else self.advantage_net
         n, f, dims, bins = features.shape[0], net.features_dim, self.action_dim, self.bins
+        # Gumbel-max: -log(Exp(1)) noise per position gives one sample per row from softmax(min_i A_i / alpha).
+        noise = None if deterministic else features.new_empty(self.n_positions, n, bins).exponential_().log_()
+        if self.backbone != "shared" or not self.dim_conditioning:
+            return self._act_teacher_forced(features, net, noise)
         w_centroid = net.in_weight[:, f : f + dims]  # [E, D, H0]
-        w_position = net.in_weight[:, f + dims :]  # [E, P, H0]
+        w_position = net.in_weight[:, f + dims :] if net.position_input else None  # [E, P, H0]
         e, h0 = w_centroid.shape[0], w_centroid.shape[-1]
         inv_alpha = 1.0 / self.alpha
         pre = net.features_part(features)  # [E, N, H0]; all centroids start at 0
-        # Gumbel-max: -log(Exp(1)) noise per position gives one sample per row from softmax(min_i A_i / alpha).
-        noise = None if deterministic else features.new_empty(self.n_positions, n, bins).exponential_().log_()
         chosen_bins: list[th.Tensor] = []
         p = 0
         while p < self.n_positions:
@@ -390,7 +532,9 @@ class ARSQPolicy(C2FPolicy):
                 level, dim = self._order[p + j - 1]
                 delta = self.centroid_shift[level].view(1, bins, 1) * w_centroid[:, dim].unsqueeze(1)  # [E, B, H0]
                 groups.append((groups[-1].unsqueeze(3) + delta.view(e, 1, 1, bins, h0)).view(e, n, -1, h0))
-            rows = th.cat([g + w_position[:, p + j].view(e, 1, 1, h0) for j, g in enumerate(groups)], dim=2)
+            if w_position is not None:
+                groups = [g + w_position[:, p + j].view(e, 1, 1, h0) for j, g in enumerate(groups)]
+            rows = th.cat(groups, dim=2)
             hidden = net.body(rows.view(e, -1, h0)).view(e, n, rows.shape[2], -1)
             node = None  # index of the chosen prefix within group j (group 0 has one row)
             for j in range(depth):
@@ -403,9 +547,7 @@ class ARSQPolicy(C2FPolicy):
                 bias, weight = net.head_bias[:, p + j], net.head_weight[:, p + j]
                 u = th.baddbmm(bias, h, weight, beta=inv_alpha, alpha=inv_alpha)
                 scores = F.log_softmax(u, dim=-1).min(dim=0).values  # [N, B]
-                if noise is not None:
-                    scores = scores - noise[p + j]
-                chosen = scores.argmax(dim=-1)
+                chosen = _choose(scores, None if noise is None else noise[p + j])
                 chosen_bins.append(chosen)
                 if j + 1 < depth:
                     node = chosen if node is None else node * bins + chosen
@@ -418,6 +560,20 @@ class ARSQPolicy(C2FPolicy):
         if self.dims_outer:
             return order.view(n, dims, self.levels).transpose(1, 2).contiguous()
         return order.view(n, self.levels, dims)
+
+    def _act_teacher_forced(self, features: th.Tensor, net: AdvantageEnsemble, noise: th.Tensor | None) -> th.Tensor:
+        """Acting for the ablations (several backbones, no dimension conditioning): position by
+        position, each one a teacher-forced pass of :meth:`advantages` restricted to that position."""
+        n = features.shape[0]
+        part = net.features_part(features)
+        indices = th.zeros((n, self.levels, self.action_dim), dtype=th.long, device=features.device)
+        for p, (level, dim) in enumerate(self._order):
+            centroids = self.c2f.position_inputs(indices, self.refined[p : p + 1]).transpose(0, 1)  # [1, N, D]
+            adv = self.normalize(net(part, centroids, self.positions[p : p + 1]))[:, 0]  # [E, N, B]
+            scores = adv.min(dim=0).values / self.alpha
+            chosen = _choose(scores, None if noise is None else noise[p])
+            indices[:, level, dim] = chosen
+        return indices
 
     def _act(self, observation: PyTorchObs, deterministic: bool) -> th.Tensor:
         indices = self.act(self.extract(observation), target=self.act_with == "target", deterministic=deterministic)
@@ -434,6 +590,9 @@ class ARSQPolicy(C2FPolicy):
             act_with=self.act_with,
             dims_outer=self.dims_outer,
             lookahead=self.lookahead,
+            position_input=self.position_input,
+            dim_conditioning=self.dim_conditioning,
+            backbone=self.backbone,
         )
         return data
 
@@ -442,4 +601,13 @@ MlpPolicy = ARSQPolicy
 CnnPolicy = ARSQPolicy
 MultiInputPolicy = ARSQPolicy
 
-__all__ = ["ARSQPolicy", "AdvantageEnsemble", "CnnPolicy", "MlpPolicy", "MultiInputPolicy", "ValueEnsemble"]
+__all__ = [
+    "BACKBONES",
+    "ARSQPolicy",
+    "AdvantageEnsemble",
+    "CnnPolicy",
+    "EnsembleTrunks",
+    "MlpPolicy",
+    "MultiInputPolicy",
+    "ValueEnsemble",
+]

@@ -106,13 +106,21 @@ class CoarseToFine:
             lv, dm = lv.t(), dm.t()
         return lv.reshape(-1), dm.reshape(-1)
 
-    def refined_levels(self, dims_outer: bool = False) -> th.Tensor:
-        """How many levels of each dimension are already chosen before each position.
+    def refined_levels(self, dims_outer: bool = False, dim_conditioning: bool = True) -> th.Tensor:
+        """How many levels of each dimension the input of each position has seen refined.
 
+        :param dims_outer: position order (see :meth:`position_order`)
+        :param dim_conditioning: ``False`` (ARSQ's "w/o Dim Cond." ablation, levels outer only):
+            every position of level ``l`` sees all dimensions refined up to level ``l - 1``, i.e.
+            no conditioning on the dimensions chosen earlier in the same level
         :return: ``[L * D, D]`` long: entry ``(p, d')`` counts the positions before ``p`` whose
-            dimension is ``d'``.
+            dimension is ``d'`` (or level ``l`` of ``p`` without dimension conditioning)
         """
-        _, dm = self.position_order(dims_outer)
+        lv, dm = self.position_order(dims_outer)
+        if not dim_conditioning:
+            if dims_outer:
+                raise ValueError("dim_conditioning=False is defined for levels outer (dims_outer=False)")
+            return lv.view(-1, 1).expand(-1, self.action_dim).clone()
         one_hot = th.nn.functional.one_hot(dm, self.action_dim)
         return th.cumsum(one_hot, dim=0) - one_hot
 
@@ -128,22 +136,27 @@ class CoarseToFine:
         return th.gather(cents, 1, gather_idx)
 
 
-def pick_bins(scores: th.Tensor, random_ties: bool = True, tie_tol: float = 1e-4) -> th.Tensor:
-    """Greedy bin choice with a random tie-break.
+def pick_bins(scores: th.Tensor, random_if_flat: bool = True, tie_tol: float = 1e-4) -> th.Tensor:
+    """Greedy bin choice with random tie-breaks (CQN authors' code).
 
-    Bins within ``tie_tol`` of the best score are treated as tied and one of them is drawn
-    uniformly, so that an untrained critic (zero-initialised heads) does not always pick bin 0.
+    Exact ties are broken uniformly at random (from torch's global generator, which SB3 seeds),
+    so an untrained critic's deterministic action is not bin 0, an extreme action, everywhere.
+    With ``random_if_flat`` a dimension whose bins all lie within ``tie_tol`` of each other
+    (e.g. zero-initialised heads) gets a uniformly random bin, as in the authors' acting and
+    target computation; otherwise it is the argmax.
 
     :param scores: ``[..., B]``
-    :param random_ties: ``False`` gives a plain (reproducible) argmax, for deterministic predictions
+    :param random_if_flat: the authors' rule for near-flat scores (stochastic acting, targets)
+    :param tie_tol: spread below which the scores count as flat
     :return: ``[...]`` long
     """
-    if not random_ties:
-        return scores.argmax(dim=-1)
     best = scores.max(dim=-1, keepdim=True).values
-    tied = scores >= best - tie_tol
+    candidates = scores == best
+    if random_if_flat:
+        flat = best - scores.min(dim=-1, keepdim=True).values < tie_tol
+        candidates = candidates | flat
     noise = th.rand(scores.shape, device=scores.device)
-    return th.where(tied, noise, -1.0).argmax(dim=-1)
+    return th.where(candidates, noise, -1.0).argmax(dim=-1)
 
 
 def refine(low: th.Tensor, width: th.Tensor, chosen: th.Tensor, bins: int) -> tuple[th.Tensor, th.Tensor]:

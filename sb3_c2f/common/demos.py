@@ -1,6 +1,7 @@
 """Demonstration episodes: the Minari episode layout, validation against an env, and storage.
 
-An episode is a dict with
+An episode (:class:`Episode`, defined in :mod:`c2f_envs.episodes` and re-exported here with
+:class:`EpisodeRecorder`, so that both packages share one type) is a dict with
 
 - ``observations``: ``T + 1`` rows (an array, or a dict of arrays for Dict spaces),
 - ``actions``: ``[T, act_dim]`` in env units,
@@ -17,14 +18,29 @@ from __future__ import annotations
 import os
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from gymnasium import spaces
 
+from c2f_envs.episodes import Episode, EpisodeRecorder
+from c2f_envs.frame_stack import channel_axis, single_frame_shape
 from sb3_c2f.common.utils import atomic_write
 
-Episode = dict[str, Any]
+__all__ = [
+    "DemoSource",
+    "Episode",
+    "EpisodeRecorder",
+    "check_actions",
+    "is_successful",
+    "load_episodes",
+    "load_minari",
+    "match_observations",
+    "resolve_demonstrations",
+    "save_episodes",
+    "validate_episode",
+]
+
 DemoSource = str | os.PathLike | Sequence[Episode]
 
 _REQUIRED = ("observations", "actions", "rewards", "terminations", "truncations")
@@ -64,12 +80,15 @@ def validate_episode(episode: Episode, index: int = 0) -> None:
             raise ValueError(f"Episode {index}: {key} has {len(episode[key])} rows, expected {t} (one per action)")
 
 
-def match_observations(obs: Any, space: spaces.Space, index: int = 0) -> Any:
+def match_observations(obs: Any, space: spaces.Space, index: int = 0, frame_stack: int = 1) -> Any:
     """Return the episode observations in the layout of ``space``.
 
     Images recorded channel-last (as envs emit them) are transposed when ``space`` is the
-    channel-first space that SB3's ``VecTransposeImage`` produces. Anything else that does
-    not match raises a ``ValueError`` naming the key and both shapes.
+    channel-first space that SB3's ``VecTransposeImage`` produces. With ``frame_stack=K`` (``space``
+    then holds ``K`` stacked frames) the episode may hold either stacks or single frames (the
+    Minari layout, as ``c2f_envs`` records them); single frames stay single frames, in the layout
+    of one frame of ``space`` (:class:`sb3_c2f.DemoReplayBuffer` rebuilds the stacks). Anything
+    else raises a ``ValueError`` naming the key and the shapes.
     """
     if isinstance(space, spaces.Dict):
         if not isinstance(obs, Mapping):
@@ -79,22 +98,26 @@ def match_observations(obs: Any, space: spaces.Space, index: int = 0) -> Any:
         missing = sorted(set(space.spaces) - set(obs))
         if missing:
             raise ValueError(f"Episode {index}: demo observations lack keys {missing} of the env's Dict space")
-        return {k: _match_box(np.asarray(obs[k]), sub, index, k) for k, sub in space.spaces.items()}
+        return {k: _match_box(np.asarray(obs[k]), sub, index, k, frame_stack) for k, sub in space.spaces.items()}
     if isinstance(obs, Mapping):
         raise ValueError(f"Episode {index}: the demo has Dict observations {list(obs)}, the env has {space}")
-    return _match_box(np.asarray(obs), space, index, None)
+    return _match_box(np.asarray(obs), space, index, None, frame_stack)
 
 
-def _match_box(arr: np.ndarray, space: spaces.Space, index: int, key: str | None) -> np.ndarray:
+def _match_box(arr: np.ndarray, space: spaces.Space, index: int, key: str | None, frame_stack: int) -> np.ndarray:
     shape = tuple(space.shape or ())
     where = f"observation key {key!r}" if key is not None else "observations"
-    if arr.shape[1:] == shape:
-        return arr.astype(space.dtype, copy=False)
-    if len(shape) == 3 and arr.ndim == 4 and arr.shape[1:] == (shape[1], shape[2], shape[0]):
-        return np.ascontiguousarray(arr.transpose(0, 3, 1, 2)).astype(space.dtype, copy=False)
+    targets = [shape] if frame_stack == 1 else [shape, single_frame_shape(shape, frame_stack, key)]
+    channel_first = len(shape) == 3 and channel_axis(shape) == 0
+    for target in targets:
+        if arr.shape[1:] == target:
+            return arr.astype(space.dtype, copy=False)
+        if channel_first and arr.ndim == 4 and arr.shape[1:] == (target[1], target[2], target[0]):
+            return np.ascontiguousarray(arr.transpose(0, 3, 1, 2)).astype(space.dtype, copy=False)
+    expected = f"{shape}" if frame_stack == 1 else f"{shape} ({frame_stack} stacked frames) or {targets[1]} (one frame)"
     raise ValueError(
-        f"Episode {index}: {where} have shape {arr.shape[1:]} per step but the env expects {shape}. "
-        "Record the demonstrations with the same observation settings (obs mode, cameras, image size, frame stack)."
+        f"Episode {index}: {where} have shape {arr.shape[1:]} per step but the env expects {expected}. "
+        "Record the demonstrations with the same observation settings (obs mode, cameras, image size)."
     )
 
 
@@ -144,7 +167,7 @@ def save_episodes(path: str | os.PathLike, episodes: Sequence[Episode]) -> Path:
         validate_episode(ep, i)
         for key, value in ep.items():
             if key == "seed":
-                arrays[f"ep{i}/seed"] = np.array(-1 if value is None else int(value))
+                arrays[f"ep{i}/seed"] = np.array(-1 if value is None else value, dtype=np.int64)
             elif isinstance(value, Mapping):
                 for sub, arr in value.items():
                     arrays[f"ep{i}/{key}/{sub}"] = np.asarray(arr)
@@ -162,7 +185,7 @@ def load_episodes(path: str | os.PathLike) -> list[Episode]:
     with np.load(path, allow_pickle=False) as data:
         if "n_episodes" not in data:
             raise ValueError(f"{path} is not a demonstration file written by sb3_c2f.common.demos.save_episodes")
-        episodes: list[Episode] = [{} for _ in range(int(data["n_episodes"]))]
+        episodes: list[dict[str, Any]] = [{} for _ in range(int(data["n_episodes"]))]
         for name in data.files:
             if not name.startswith("ep"):
                 continue
@@ -175,7 +198,7 @@ def load_episodes(path: str | os.PathLike) -> list[Episode]:
                 ep[rest[0]] = data[name]
             else:
                 ep.setdefault(rest[0], {})[rest[1]] = data[name]
-    return episodes
+    return cast(list[Episode], episodes)
 
 
 def load_minari(dataset_id: str) -> list[Episode]:
@@ -187,7 +210,7 @@ def load_minari(dataset_id: str) -> list[Episode]:
             f"Loading the Minari dataset {dataset_id!r} needs minari: pip install 'sb3-c2f[datasets]'"
         ) from exc
     dataset = minari.load_dataset(dataset_id)
-    episodes = []
+    episodes: list[Episode] = []
     for ep in dataset.iterate_episodes():
         episodes.append(
             {

@@ -1,12 +1,39 @@
-"""Categorical (C51) value distributions.
+"""Categorical (C51) value distributions and softmax numerics.
 
 Reference: Bellemare et al., "A Distributional Perspective on Reinforcement Learning"
-(2017), algorithm 1; used by CQN (Seo et al., 2024) for its critic.
+(2017), algorithm 1; used by CQN (Seo et al., 2024) for its critic. :func:`floored_logsumexp`
+serves ARSQ's soft advantages (Liu et al., 2025, eq. 16).
 """
 
 from __future__ import annotations
 
 import torch as th
+
+#: How far below a row's maximum :func:`floored_logsumexp` raises its inputs. ``exp(-50) = 2e-22`` is
+#: far below the rounding of a sum that holds ``exp(0) = 1`` (fp32 and fp64 alike), while the
+#: probabilities and gradients it forms stay clear of the subnormal range (below 1.2e-38 in fp32).
+LOGSUMEXP_FLOOR = 50.0
+
+
+def floored_logsumexp(x: th.Tensor, dim: int = -1, keepdim: bool = False, floor: float = LOGSUMEXP_FLOOR) -> th.Tensor:
+    """``logsumexp`` over ``dim`` that never forms subnormal floats, forward or backward.
+
+    Inputs more than ``floor`` below their row's maximum are raised to ``max - floor`` (without a
+    gradient). Their share of the sum is under ``exp(-floor)``, so the value is the same in float
+    arithmetic and their gradient (that share) is 0 instead of a subnormal number. Subnormals are
+    what ARSQ's ``u / alpha`` at ``alpha = 0.001`` produces once the advantages spread during
+    training: ``softmax`` entries of ``exp(-90)`` and the gradients multiplied by them, which x86
+    CPUs compute 10-100x slower; every matmul of the backward pass that reads them slowed down,
+    and the update cost grew with the training step (issue 15).
+
+    :param x: scores, any float dtype
+    :param dim: dimension to reduce
+    :param keepdim: keep the reduced dimension
+    :param floor: distance below the maximum at which inputs are floored (> 0)
+    """
+    with th.no_grad():
+        low = x.amax(dim=dim, keepdim=True) - floor
+    return th.logsumexp(th.maximum(x, low), dim=dim, keepdim=keepdim)
 
 
 def make_support(v_min: float, v_max: float, num_atoms: int, device: th.device | str = "cpu") -> th.Tensor:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.preprocessing import is_image_space
@@ -37,86 +38,160 @@ def mlp(
     return nn.Sequential(*layers)
 
 
-def trunk(input_dim: int, output_dim: int = 64) -> nn.Sequential:
-    """Feature trunk ``Linear -> LayerNorm -> Tanh`` (bounded features for the critic)."""
-    return nn.Sequential(nn.Linear(input_dim, output_dim), nn.LayerNorm(output_dim), nn.Tanh())
+class Trunks(nn.Module):
+    """Feature trunks of one network: ``Linear(no bias) -> LayerNorm -> Tanh`` per part, concatenated.
+
+    Each network (every CQN critic stream, every ARSQ value and advantage network, and each of
+    their target copies) owns its trunks, as in the authors' code; only the camera encoder is shared.
+    A part is one camera's encoder output or the flattened low-dimensional state
+    (:attr:`C2FFeaturesExtractor.part_dims`). ``trunk_dim=None`` passes the features through
+    unchanged (ARSQ's dense-state setting, appendix B.3).
+
+    :param part_dims: widths of the parts of the features, in order
+    :param trunk_dim: output width per part (CQN: 64), or None for no trunk
+    """
+
+    def __init__(self, part_dims: Sequence[int], trunk_dim: int | None = 64) -> None:
+        super().__init__()
+        self.part_dims = [int(d) for d in part_dims]
+        self.trunk_dim = trunk_dim
+        self.layers = nn.ModuleList(
+            []
+            if trunk_dim is None
+            else [
+                nn.Sequential(nn.Linear(d, trunk_dim, bias=False), nn.LayerNorm(trunk_dim), nn.Tanh())
+                for d in self.part_dims
+            ]
+        )
+        self.output_dim = sum(self.part_dims) if trunk_dim is None else trunk_dim * len(self.part_dims)
+
+    def forward(self, features: th.Tensor) -> th.Tensor:
+        if self.trunk_dim is None:
+            return features
+        if len(self.layers) == 1:
+            return self.layers[0](features)
+        parts = th.split(features, self.part_dims, dim=-1)
+        return th.cat([layer(part) for layer, part in zip(self.layers, parts, strict=True)], dim=-1)
+
+
+class ChannelLayerNorm(nn.LayerNorm):
+    """Layer norm over the channels at each pixel of ``[N, C, H, W]``, affine per channel.
+
+    The authors' camera encoder normalises this way (not over C, H and W). It runs as one fused
+    ``layer_norm`` on the channels-last view: the encoder keeps its activations in
+    ``channels_last`` memory format, where that view is contiguous and costs no copy.
+    """
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        out = F.layer_norm(x.permute(0, 2, 3, 1), self.normalized_shape, self.weight, self.bias, self.eps)
+        return out.permute(0, 3, 1, 2)
+
+
+#: Normalisations of :class:`CameraEncoder`: ``"channel"`` (the authors') or ``"group"`` (one group,
+#: i.e. over C, H and W: this project's first version).
+ENCODER_NORMS = ("channel", "group")
 
 
 class CameraEncoder(nn.Module):
-    """Per-camera CNN: four stride-2 convolutions (32/64/128/256 channels), each followed by a
-    layer norm over (C, H, W) and SiLU.
+    """Per-camera CNN: four 4x4 stride-2 convolutions (32/64/128/256 channels), each followed by a
+    normalisation and SiLU, orthogonal initialisation (CQN's encoder).
+
+    Images arrive in ``[0, 1]`` (SB3 divides by 255) and are centred to ``[-0.5, 0.5]`` first.
 
     :param in_channels: channels of one (possibly frame-stacked) camera image, channel first
     :param image_hw: image height and width, used to size the output
     :param channels: output channels of the four convolutions
+    :param norm: ``"channel"`` (authors': per pixel over channels) or ``"group"`` (over C, H, W)
+    :param center: subtract 0.5 from the input (authors'); False keeps ``[0, 1]``
     """
 
-    def __init__(self, in_channels: int, image_hw: tuple[int, int], channels: Sequence[int] = (32, 64, 128, 256)):
+    def __init__(
+        self,
+        in_channels: int,
+        image_hw: tuple[int, int],
+        channels: Sequence[int] = (32, 64, 128, 256),
+        norm: str = "channel",
+        center: bool = True,
+    ) -> None:
         super().__init__()
+        if norm not in ENCODER_NORMS:
+            raise ValueError(f"norm must be one of {ENCODER_NORMS}, got {norm!r}")
+        self.center = center
+        self.channels_last = norm == "channel"
         layers: list[nn.Module] = []
         last = in_channels
         for c in channels:
-            # GroupNorm with one group is a layer norm over (C, H, W) that does not fix H and W.
-            layers += [nn.Conv2d(last, c, kernel_size=4, stride=2, padding=1), nn.GroupNorm(1, c), nn.SiLU()]
+            normalization = ChannelLayerNorm(c) if norm == "channel" else nn.GroupNorm(1, c)
+            layers += [nn.Conv2d(last, c, kernel_size=4, stride=2, padding=1), normalization, nn.SiLU()]
             last = c
-        layers.append(nn.Flatten())
         self.net = nn.Sequential(*layers)
+        self.apply(orthogonal_init)
+        if self.channels_last:
+            self.net.to(memory_format=th.channels_last)  # type: ignore[call-overload]
         with th.no_grad():
-            self.output_dim = int(self.net(th.zeros(1, in_channels, *image_hw)).shape[1])
+            self.output_dim = int(self.forward(th.zeros(1, in_channels, *image_hw)).shape[1])
 
     def forward(self, x: th.Tensor) -> th.Tensor:
-        return self.net(x)
+        if self.center:
+            x = x - 0.5
+        if self.channels_last:
+            x = x.contiguous(memory_format=th.channels_last)
+        return self.net(x).flatten(1)
 
 
 class C2FFeaturesExtractor(BaseFeaturesExtractor):
-    """Features for coarse-to-fine critics, for Box and Dict observation spaces.
+    """The shared, online part of the coarse-to-fine networks: one :class:`CameraEncoder` per image.
 
-    Each image (a Box image space, or each image key of a Dict) goes through its own
-    :class:`CameraEncoder` and a :func:`trunk`; all low-dimensional inputs are flattened,
-    concatenated and go through one trunk; the results are concatenated.
-    Images arrive as SB3 preprocesses them: channel first, scaled to ``[0, 1]``.
+    Box and Dict observation spaces. The output concatenates each camera's flattened encoder output
+    and the flattened low-dimensional inputs (all non-image keys, concatenated), in that order;
+    :attr:`part_dims` gives the width of each part, so that every network can apply its own
+    :class:`Trunks`. Images arrive as SB3 preprocesses them: channel first, scaled to ``[0, 1]``.
 
     :param observation_space: Box (state or image) or Dict space
-    :param trunk_dim: output width of each trunk
     :param cnn_channels: channels of the camera encoder
+    :param norm: encoder normalisation, see :class:`CameraEncoder`
+    :param center_images: centre images to ``[-0.5, 0.5]`` (authors') before the encoder
     """
 
     def __init__(
         self,
         observation_space: spaces.Space,
-        trunk_dim: int = 64,
         cnn_channels: Sequence[int] = (32, 64, 128, 256),
+        norm: str = "channel",
+        center_images: bool = True,
     ) -> None:
         subspaces = (
             dict(observation_space.spaces) if isinstance(observation_space, spaces.Dict) else {"": observation_space}
         )
         image_keys = [k for k, s in subspaces.items() if is_image_space(s, check_channels=False)]
         state_keys = [k for k in subspaces if k not in image_keys]
-        n_parts = len(image_keys) + (1 if state_keys else 0)
-        super().__init__(observation_space, features_dim=trunk_dim * n_parts)
-        self.image_keys = image_keys
-        self.state_keys = state_keys
-        self.encoders = nn.ModuleDict()
-        self.image_trunks = nn.ModuleDict()
+        encoders = {}
         for key in image_keys:
             shape = subspaces[key].shape
             if shape is None or len(shape) != 3:
                 raise ValueError(f"Image observation {key!r} must be 3-D (C, H, W), got shape {shape}")
-            enc = CameraEncoder(shape[0], (shape[1], shape[2]), cnn_channels)
-            self.encoders[_module_key(key)] = enc
-            self.image_trunks[_module_key(key)] = trunk(enc.output_dim, trunk_dim)
-        self.state_trunk: nn.Module | None = None
-        if state_keys:
-            state_dim = sum(int(th.tensor(subspaces[k].shape).prod()) for k in state_keys)
-            self.state_trunk = trunk(state_dim, trunk_dim)
+            encoder = CameraEncoder(shape[0], (shape[1], shape[2]), cnn_channels, norm, center_images)
+            encoders[_module_key(key)] = encoder
+        state_dim = sum(int(np.prod(subspaces[k].shape or ())) for k in state_keys)
+        part_dims = [enc.output_dim for enc in encoders.values()] + ([state_dim] if state_keys else [])
+        super().__init__(observation_space, features_dim=sum(part_dims))
+        self.image_keys = image_keys
+        self.state_keys = state_keys
+        self.encoders = nn.ModuleDict(encoders)
+        self.part_dims = part_dims
 
     def forward(self, observations: th.Tensor | dict[str, th.Tensor]) -> th.Tensor:
         obs = observations if isinstance(observations, dict) else {"": observations}
-        parts = [self.image_trunks[_module_key(k)](self.encoders[_module_key(k)](obs[k])) for k in self.image_keys]
-        if self.state_trunk is not None:
-            state = th.cat([obs[k].flatten(1).float() for k in self.state_keys], dim=1)
-            parts.append(self.state_trunk(state))
-        return th.cat(parts, dim=1)
+        parts = [self.encoders[_module_key(k)](obs[k]) for k in self.image_keys]
+        if self.state_keys:
+            parts.append(th.cat([obs[k].flatten(1).float() for k in self.state_keys], dim=1))
+        return parts[0] if len(parts) == 1 else th.cat(parts, dim=1)
+
+
+def part_dims_of(extractor: BaseFeaturesExtractor) -> list[int]:
+    """Part widths of a features extractor: :attr:`C2FFeaturesExtractor.part_dims`, or one part
+    for any other SB3 extractor (e.g. ``FlattenExtractor``)."""
+    return list(getattr(extractor, "part_dims", [extractor.features_dim]))
 
 
 def _module_key(key: str) -> str:

@@ -27,8 +27,8 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import configure_logger
 from tqdm.auto import tqdm
 
-from sb3_c2f.common.buffers import DemoDictReplayBuffer, DemoReplayBuffer, DemoReplayBufferSamples
-from sb3_c2f.common.demos import DemoSource, check_actions, match_observations, resolve_demonstrations
+from sb3_c2f.common.buffers import DemoDictReplayBuffer, DemoReplayBuffer, DemoReplayBufferSamples, env_frame_stack
+from sb3_c2f.common.demos import DemoSource, Episode, check_actions, match_observations, resolve_demonstrations
 from sb3_c2f.common.networks import augment_observations
 from sb3_c2f.common.policies import C2FPolicy, check_policy_space
 from sb3_c2f.common.utils import atomic_write
@@ -50,23 +50,54 @@ def check_action_space(space: spaces.Space) -> None:
         )
 
 
+#: Loss normalisations (issue "faithful by default", item 5): ``"authors"`` as in the authors' code,
+#: ``"mean"`` this project's first version (each loss a plain mean over its terms; see each algorithm).
+LOSS_NORMALIZATIONS = ("authors", "mean")
+
+
 class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
     """Off-policy algorithm with coarse-to-fine actions and a demo-augmented replay buffer.
 
+    The arguments shared by CQN and ARSQ are declared here once; each algorithm declares its own
+    (and the defaults that differ, e.g. ``bc_margin``) and passes the rest on.
+
+    :param policy: ``"MlpPolicy"``, ``"CnnPolicy"``, ``"MultiInputPolicy"`` or a policy class
+    :param env: env or env id
+    :param learning_rate: learning rate (constant or schedule)
+    :param buffer_size: online store rows
+    :param learning_starts: env steps of uniform (quantised) random actions before learning
+    :param batch_size: online rows per batch
+    :param tau: Polyak coefficient of the target networks, applied every update
+    :param gamma: discount
+    :param train_freq: update every ``train_freq`` steps (or ``(n, "episode")``)
+    :param gradient_steps: updates per rollout (-1: one per collected transition)
+    :param weight_decay: optimizer weight decay (AdamW in both papers' manipulation settings)
     :param demonstrations: episodes (Minari layout), a path written by
         :func:`sb3_c2f.common.demos.save_episodes`, or ``"minari:<id>"``; they go into the
         demo store (and the online store) when the model is set up
     :param demo_batch_size: demo rows per batch, on top of ``batch_size`` online rows
     :param demo_buffer_size: capacity of the demo store (default: ``buffer_size``)
-    :param n_steps: n-step return length
+    :param n_steps: n-step return length (1 in both authors' released configs)
     :param relabel_successes: copy successful online episodes into the demo store
+    :param sampling: ``"episode"`` (authors': an episode uniformly, then a step in it) or
+        ``"transition"`` (uniform over stored transitions)
     :param rl_coef: weight of the RL loss
     :param bc_coef: weight of the BC loss on demo rows
     :param bc_margin: margin of the BC loss (each algorithm documents its sign convention)
     :param bc_loss: kind of BC loss (each algorithm lists its choices)
+    :param loss_normalization: ``"authors"`` or ``"mean"`` (each algorithm documents both)
     :param augment_images: random shift of image observations in ``train()``
     :param max_grad_norm: gradient clipping (None: off, as in the papers)
     :param mixed_precision: run the update's matrix products under bf16 autocast (see :meth:`_autocast`)
+    :param replay_buffer_class: replay buffer class (default: the demo-augmented buffer)
+    :param replay_buffer_kwargs: its keyword arguments
+    :param policy_kwargs: policy keyword arguments
+    :param stats_window_size: episodes in the rollout statistics
+    :param tensorboard_log: tensorboard log folder
+    :param verbose: verbosity
+    :param seed: random seed
+    :param device: torch device
+    :param _init_setup_model: build the networks at construction
     """
 
     policy: C2FPolicy
@@ -76,23 +107,26 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         self,
         policy: str | type[C2FPolicy],
         env: GymEnv | str | None,
-        learning_rate: float | Schedule,
-        buffer_size: int,
-        learning_starts: int,
-        batch_size: int,
-        tau: float,
-        gamma: float,
-        train_freq: int | tuple[int, str],
-        gradient_steps: int,
+        learning_rate: float | Schedule = 5e-5,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 100,
+        batch_size: int = 256,
+        tau: float = 0.02,
+        gamma: float = 0.99,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 1,
+        weight_decay: float = 0.1,
         demonstrations: DemoSource | None = None,
         demo_batch_size: int = 256,
         demo_buffer_size: int | None = None,
         n_steps: int = 1,
         relabel_successes: bool = True,
+        sampling: str = "episode",
         rl_coef: float = 0.1,
         bc_coef: float = 1.0,
         bc_margin: float = 0.01,
         bc_loss: str = "margin",
+        loss_normalization: str = "authors",
         augment_images: bool = True,
         max_grad_norm: float | None = None,
         mixed_precision: bool = False,
@@ -104,11 +138,16 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         verbose: int = 0,
         seed: int | None = None,
         device: th.device | str = "auto",
+        _init_setup_model: bool = True,
     ) -> None:
+        if loss_normalization not in LOSS_NORMALIZATIONS:
+            raise ValueError(f"loss_normalization must be one of {LOSS_NORMALIZATIONS}, got {loss_normalization!r}")
         if env is not None:
             # Check before SB3's assertion so that the user gets an actionable message.
             env = maybe_make_env(env, verbose)
             check_action_space(env.action_space)  # type: ignore[union-attr]
+        policy_kwargs = dict(policy_kwargs or {})
+        policy_kwargs["optimizer_kwargs"] = {"weight_decay": weight_decay, **policy_kwargs.get("optimizer_kwargs", {})}
         super().__init__(
             policy,
             env,  # type: ignore[arg-type]
@@ -140,14 +179,18 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         self.demo_batch_size = demo_batch_size
         self.demo_buffer_size = demo_buffer_size
         self.relabel_successes = relabel_successes
+        self.sampling = sampling
         self.rl_coef = rl_coef
         self.bc_coef = bc_coef
         self.bc_margin = bc_margin
         self.bc_loss = bc_loss
+        self.loss_normalization = loss_normalization
         self.augment_images = augment_images
         self.max_grad_norm = max_grad_norm
         self.mixed_precision = mixed_precision
         self._policy_alias = policy if isinstance(policy, str) else None
+        if _init_setup_model:
+            self._setup_model()
 
     # --- set-up -------------------------------------------------------------------------------
     def _setup_model(self) -> None:
@@ -158,12 +201,18 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
             dict_obs = isinstance(self.observation_space, spaces.Dict)
             self.replay_buffer_class = DemoDictReplayBuffer if dict_obs else DemoReplayBuffer
         if issubclass(self.replay_buffer_class, DemoReplayBuffer):
+            # Envs made with frame_stack=K say so; the buffer then stores only the newest frame of each
+            # observation. Without an env (loading) a model keeps the K it was saved with.
+            if self.env is not None:
+                self.frame_stack = env_frame_stack(self.env)
             self.replay_buffer_kwargs = {
                 "demo_batch_size": self.demo_batch_size,
                 "demo_buffer_size": self.demo_buffer_size,
                 "n_steps": self.n_steps,
                 "gamma": self.gamma,
                 "relabel_successes": self.relabel_successes,
+                "sampling": self.sampling,
+                "frame_stack": getattr(self, "frame_stack", 1),
                 **self.replay_buffer_kwargs,
             }
         with warnings.catch_warnings():
@@ -186,7 +235,9 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         """Check episodes against the env's spaces and add them to the replay buffer.
 
         Actions are given in env units; observations as the env emits them (channel-last
-        images are transposed to match SB3's channel-first image spaces).
+        images are transposed to match SB3's channel-first image spaces). For an env made with
+        ``frame_stack=K`` the episodes may hold single frames (the Minari layout, as
+        ``c2f_envs.generate_demos`` records them) or ``K``-frame stacks.
 
         :param demonstrations: episodes, a demo file path, or ``"minari:<id>"``
         :param as_demos: also put them into the demo store (BC loss, demo half of each batch);
@@ -197,16 +248,12 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         if not episodes:
             return 0
         assert isinstance(self.action_space, spaces.Box)
-        prepared = []
+        frame_stack = getattr(self.replay_buffer, "frame_stack", 1)
+        prepared: list[Episode] = []
         for i, ep in enumerate(episodes):
             actions = check_actions(ep["actions"], self.action_space, i)
-            prepared.append(
-                {
-                    **ep,
-                    "observations": match_observations(ep["observations"], self.observation_space, i),
-                    "actions": self.policy.scale_action(actions),
-                }
-            )
+            obs = match_observations(ep["observations"], self.observation_space, i, frame_stack=frame_stack)
+            prepared.append({**ep, "observations": obs, "actions": self.policy.scale_action(actions)})
         self.replay_buffer.add_episodes(prepared, as_demos=as_demos)
         return len(prepared)
 
@@ -235,12 +282,20 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         tb_log_name: str = "run",
         progress_bar: bool = False,
     ) -> tuple[int, BaseCallback]:
-        if reset_num_timesteps or self._last_obs is None:
-            # The envs are about to be reset: episodes in progress must not be linked to the new ones.
-            self.replay_buffer.end_episodes()
-        if self.replay_buffer.n_envs != self.n_envs:
-            self.replay_buffer.n_envs = self.n_envs
-            self.replay_buffer.end_episodes()
+        buffer = self.replay_buffer
+        if isinstance(buffer, DemoReplayBuffer):
+            env_stack = env_frame_stack(self.env)
+            if buffer.frame_stack > 1 and env_stack > 1 and buffer.frame_stack != env_stack:
+                raise ValueError(
+                    f"The replay buffer rebuilds {buffer.frame_stack}-frame stacks but the env stacks "
+                    f"{env_stack} frames: make the env with frame_stack={buffer.frame_stack}"
+                )
+            if reset_num_timesteps or self._last_obs is None:
+                # The envs are about to be reset: episodes in progress must not be linked to the new ones.
+                buffer.end_episodes()
+            if buffer.n_envs != self.n_envs:
+                buffer.n_envs = self.n_envs
+                buffer.end_episodes()
         return super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
 
     # --- training -------------------------------------------------------------------------------

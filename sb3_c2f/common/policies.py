@@ -22,8 +22,9 @@ from sb3_c2f.common.networks import C2FFeaturesExtractor
 class C2FPolicy(BasePolicy):
     """Shared part of CQN and ARSQ policies.
 
-    One features extractor (per-camera CNNs and trunks) feeds every head of the
-    algorithm, online and target alike, so that images are encoded once per observation.
+    One features extractor (the per-camera CNNs, online) feeds every network of the algorithm,
+    online and target alike, so that images are encoded once per observation; each network,
+    and each target copy, owns its feature trunks (``trunk_dim``), as in the authors' code.
     Actions are the centroids of the finest coarse-to-fine cell, in ``[-1, 1]``
     (``squash_output=True``: ``predict`` maps them to the env's bounds).
 
@@ -32,6 +33,8 @@ class C2FPolicy(BasePolicy):
     :param lr_schedule: learning-rate schedule
     :param levels: coarse-to-fine levels
     :param bins: bins per level
+    :param trunk_dim: width of each network's ``Linear -> LayerNorm -> Tanh`` trunk per feature part
+        (authors: 64); None feeds the encoder output (or the state) to the networks directly
     :param features_extractor_class: features extractor
     :param features_extractor_kwargs: its keyword arguments
     :param normalize_images: divide images by 255
@@ -53,6 +56,7 @@ class C2FPolicy(BasePolicy):
         lr_schedule: Schedule,
         levels: int = 3,
         bins: int = 5,
+        trunk_dim: int | None = 64,
         features_extractor_class: type[C2FFeaturesExtractor] = C2FFeaturesExtractor,
         features_extractor_kwargs: dict[str, Any] | None = None,
         normalize_images: bool = True,
@@ -73,6 +77,7 @@ class C2FPolicy(BasePolicy):
         self.action_dim = int(np.prod(action_space.shape))
         self.levels = levels
         self.bins = bins
+        self.trunk_dim = trunk_dim
         self.c2f = CoarseToFine(levels, bins, self.action_dim)
         self.features_extractor = self.make_features_extractor()  # type: ignore[assignment]
         self.features_dim = self.features_extractor.features_dim
@@ -127,6 +132,7 @@ class C2FPolicy(BasePolicy):
         data.update(
             levels=self.levels,
             bins=self.bins,
+            trunk_dim=self.trunk_dim,
             features_extractor_class=self.features_extractor_class,
             features_extractor_kwargs=self.features_extractor_kwargs,
             normalize_images=self.normalize_images,

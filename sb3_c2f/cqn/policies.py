@@ -1,4 +1,4 @@
-"""CQN policies: a level-conditioned dueling C51 critic shared by all levels and dimensions.
+"""CQN policies: a level-conditioned dueling C51 critic (two streams) shared by all levels and dimensions.
 
 Reference: Seo et al., "Continuous Control with Coarse-to-fine Reinforcement Learning"
 (CQN, 2024), section 3 and appendix B.
@@ -16,7 +16,7 @@ from torch.nn import functional as F
 
 from sb3_c2f.common.c2f import pick_bins, refine
 from sb3_c2f.common.distributional import expectation, make_support
-from sb3_c2f.common.networks import C2FFeaturesExtractor, mlp, orthogonal_init
+from sb3_c2f.common.networks import C2FFeaturesExtractor, Trunks, mlp, orthogonal_init, part_dims_of
 from sb3_c2f.common.policies import C2FPolicy
 
 
@@ -27,33 +27,73 @@ def gather_bins(values: th.Tensor, indices: th.Tensor) -> th.Tensor:
     return values.gather(3, idx).squeeze(3)
 
 
-class CQNCritic(nn.Module):
-    """Critic for every level: ``[features, previous-level centroids, level one-hot]`` -> logits.
+class CriticStream(nn.Module):
+    """One stream of the CQN critic: its own :class:`~sb3_c2f.common.networks.Trunks`, then the
+    level-conditioned MLP over ``[trunk features, previous-level centroids, level one-hot]``.
 
-    :param features_dim: width of the observation features
+    :param part_dims: widths of the parts of the encoder features
+    :param trunk_dim: trunk width per part (None: no trunk)
+    :param action_dim: ``D``
+    :param levels: ``L``
+    :param net_arch: hidden widths of the bias-free LayerNorm/SiLU MLP
+    """
+
+    def __init__(
+        self, part_dims: list[int], trunk_dim: int | None, action_dim: int, levels: int, net_arch: list[int]
+    ) -> None:
+        super().__init__()
+        self.trunks = Trunks(part_dims, trunk_dim)
+        self.body = mlp(self.trunks.output_dim + action_dim + levels, net_arch)
+
+    def hidden(self, embedded: th.Tensor, prev_centroids: th.Tensor, one_hot: th.Tensor) -> th.Tensor:
+        """``[N, T]`` trunk output, ``[N, K, D]`` centroids, ``[N, K, L]`` one-hot -> ``[N, K, H]``."""
+        n, k = prev_centroids.shape[:2]
+        return self.body(th.cat([embedded.unsqueeze(1).expand(n, k, embedded.shape[1]), prev_centroids, one_hot], -1))
+
+
+class CQNCritic(nn.Module):
+    """Dueling C51 critic for every level and dimension (CQN, section 3 and appendix B).
+
+    Two streams as in the authors' code: a value stream and an advantage stream, each with its
+    own trunks and MLP, combined on logits as ``V + A - mean_bins(A)``. ``shared_dueling_body=True``
+    puts both heads on one stream (half the MLP work; the dueling head then folds into one
+    matrix, see :meth:`head_parameters`); ``dueling=False`` keeps the advantage stream alone.
+    The trunks belong to the critic, so its target copy owns and averages them too.
+
+    :param part_dims: widths of the parts of the encoder features
+    :param trunk_dim: trunk width per part (authors: 64; None: no trunk)
     :param action_dim: ``D``
     :param levels: ``L``
     :param bins: ``B``
     :param num_atoms: atoms per distribution (1: a scalar Q per bin)
-    :param net_arch: hidden widths of the bias-free LayerNorm/SiLU MLP
+    :param net_arch: hidden widths of each stream's MLP
     :param dueling: ``q = V + A - mean_bins(A)`` on logits
+    :param shared_dueling_body: value and advantage heads on one stream
     """
 
     level_one_hot: th.Tensor
 
     def __init__(
         self,
-        features_dim: int,
+        part_dims: list[int],
+        trunk_dim: int | None,
         action_dim: int,
         levels: int,
         bins: int,
         num_atoms: int,
         net_arch: list[int],
         dueling: bool = True,
+        shared_dueling_body: bool = False,
     ) -> None:
         super().__init__()
         self.action_dim, self.levels, self.bins, self.num_atoms = action_dim, levels, bins, num_atoms
-        self.body = mlp(features_dim + action_dim + levels, net_arch)
+        self.dueling, self.shared_dueling_body = dueling, shared_dueling_body and dueling
+        self.advantage_stream = CriticStream(part_dims, trunk_dim, action_dim, levels, net_arch)
+        self.value_stream = (
+            CriticStream(part_dims, trunk_dim, action_dim, levels, net_arch)
+            if dueling and not self.shared_dueling_body
+            else None
+        )
         self.advantage = nn.Linear(net_arch[-1], action_dim * bins * num_atoms)
         self.value = nn.Linear(net_arch[-1], action_dim * num_atoms) if dueling else None
         self.apply(orthogonal_init)
@@ -64,16 +104,21 @@ class CQNCritic(nn.Module):
                 nn.init.zeros_(head.bias)
         self.register_buffer("level_one_hot", th.eye(levels), persistent=False)
 
+    def embed(self, features: th.Tensor) -> tuple[th.Tensor, th.Tensor | None]:
+        """Trunk outputs of the advantage and value streams, once per observation: ``[N, F] -> [N, T]``."""
+        value = self.value_stream.trunks(features) if self.value_stream is not None else None
+        return self.advantage_stream.trunks(features), value
+
     def forward(
         self,
-        features: th.Tensor,
+        embedded: tuple[th.Tensor, th.Tensor | None],
         prev_centroids: th.Tensor,
         levels: th.Tensor | slice,
         head: tuple[th.Tensor, th.Tensor] | None = None,
     ) -> th.Tensor:
         """Logits for the levels ``levels`` of every row.
 
-        :param features: ``[N, F]``
+        :param embedded: :meth:`embed` of the features
         :param prev_centroids: ``[N, K, D]`` centroids before each of the ``K`` levels
         :param levels: which ``K`` levels (index tensor or slice into ``0..L-1``)
         :param head: :meth:`head_parameters`, when the caller reuses them over several calls
@@ -81,28 +126,34 @@ class CQNCritic(nn.Module):
         """
         n, k = prev_centroids.shape[:2]
         one_hot = self.level_one_hot[levels].expand(n, k, self.levels)
-        x = th.cat([features.unsqueeze(1).expand(n, k, features.shape[1]), prev_centroids, one_hot], dim=-1)
-        h = self.body(x)
+        h = self.advantage_stream.hidden(embedded[0], prev_centroids, one_hot)
         # .float(): under bf16 autocast the matmuls run in bf16, the distributions stay fp32.
         shape = (n, k, self.action_dim, self.bins, self.num_atoms)
+        value_shape = (n, k, self.action_dim, 1, self.num_atoms)
+        if self.value_stream is not None:
+            assert self.value is not None and embedded[1] is not None
+            h_value = self.value_stream.hidden(embedded[1], prev_centroids, one_hot)
+            adv = self.advantage(h).float().view(shape)
+            return self.value(h_value).float().view(value_shape) + adv - adv.mean(dim=3, keepdim=True)
         if head is None and self.value is not None and n * k < h.shape[-1]:
             # Few rows (acting): dueling on the small output is cheaper than folding the weights.
             adv = self.advantage(h).float().view(shape)
-            value = self.value(h).float().view(n, k, self.action_dim, 1, self.num_atoms)
-            return value + adv - adv.mean(dim=3, keepdim=True)
+            return self.value(h).float().view(value_shape) + adv - adv.mean(dim=3, keepdim=True)
         weight, bias = head if head is not None else self.head_parameters()
         return F.linear(h, weight, bias).float().view(shape)
 
     def head_parameters(self) -> tuple[th.Tensor, th.Tensor]:
-        """Weight and bias of the dueling head folded into one linear map.
+        """Weight and bias of a head on one stream, the dueling combination folded into one linear map.
 
-        ``V + A - mean_bins(A)`` is linear in the hidden features, so the value head and the
-        centred advantage head combine into one matrix: one matmul and no elementwise passes
-        over the ``[N, K, D, B, atoms]`` output (same result, up to float rounding). Folding costs
-        one pass over the head's weights, so it pays off for batches, not for acting on one row.
+        With a shared body, ``V + A - mean_bins(A)`` is linear in the hidden features, so the value
+        head and the centred advantage head combine into one matrix: one matmul and no elementwise
+        passes over the ``[N, K, D, B, atoms]`` output (same result, up to float rounding). Folding
+        costs one pass over the head's weights, so it pays off for batches, not for acting on one row.
         """
         if self.value is None:
             return self.advantage.weight, self.advantage.bias
+        if self.value_stream is not None:
+            raise RuntimeError("head_parameters() folds heads of one stream; this critic has two streams")
         hidden = self.advantage.weight.shape[1]
         w_a = self.advantage.weight.view(self.action_dim, self.bins, self.num_atoms, hidden)
         b_a = self.advantage.bias.view(self.action_dim, self.bins, self.num_atoms)
@@ -126,7 +177,10 @@ class CQNPolicy(C2FPolicy):
     :param v_max: highest atom
     :param distributional: C51 critic (paper) or a scalar Q per bin (ablation)
     :param dueling: dueling heads over bins (paper) or plain heads (ablation)
-    :param net_arch: critic MLP widths
+    :param shared_dueling_body: value and advantage heads on one MLP stream instead of the authors'
+        two streams (about half the critic's matmul work: one trunk set and one MLP per critic)
+    :param net_arch: MLP widths of each critic stream
+    :param trunk_dim: width of each network's feature trunks (authors: 64; None: no trunk)
     :param act_with: ``"target"`` (paper, RLBench) or ``"online"`` (DMC configs) critic for acting
     :param exploration_std: Gaussian noise std in ``[-1, 1]`` units when acting stochastically
     """
@@ -145,7 +199,9 @@ class CQNPolicy(C2FPolicy):
         v_max: float = 1.0,
         distributional: bool = True,
         dueling: bool = True,
+        shared_dueling_body: bool = False,
         net_arch: list[int] | None = None,
+        trunk_dim: int | None = 64,
         act_with: str = "target",
         exploration_std: float = 0.01,
         features_extractor_class: type[C2FFeaturesExtractor] = C2FFeaturesExtractor,
@@ -161,6 +217,7 @@ class CQNPolicy(C2FPolicy):
             lr_schedule,
             levels=levels,
             bins=bins,
+            trunk_dim=trunk_dim,
             features_extractor_class=features_extractor_class,
             features_extractor_kwargs=features_extractor_kwargs,
             normalize_images=normalize_images,
@@ -173,7 +230,7 @@ class CQNPolicy(C2FPolicy):
         self.num_atoms = num_atoms
         self.n_outputs = num_atoms if distributional else 1  # atoms per bin actually produced
         self.v_min, self.v_max = v_min, v_max
-        self.distributional, self.dueling = distributional, dueling
+        self.distributional, self.dueling, self.shared_dueling_body = distributional, dueling, shared_dueling_body
         self.net_arch = list(net_arch) if net_arch is not None else [512, 512]
         self.act_with, self.exploration_std = act_with, exploration_std
         self.register_buffer("support", make_support(v_min, v_max, num_atoms) if distributional else th.zeros(1))
@@ -186,14 +243,22 @@ class CQNPolicy(C2FPolicy):
 
     def _make_critic(self) -> CQNCritic:
         return CQNCritic(
-            self.features_dim, self.action_dim, self.levels, self.bins, self.n_outputs, self.net_arch, self.dueling
+            part_dims_of(self.features_extractor),
+            self.trunk_dim,
+            self.action_dim,
+            self.levels,
+            self.bins,
+            self.n_outputs,
+            self.net_arch,
+            self.dueling,
+            self.shared_dueling_body,
         )
 
     # --- values -------------------------------------------------------------------------------
     def logits(self, features: th.Tensor, indices: th.Tensor, target: bool = False) -> th.Tensor:
         """All levels in one pass, teacher-forced on ``indices`` ``[N, L, D]`` -> ``[N, L, D, B, atoms]``."""
         critic = self.critic_target if target else self.critic
-        return critic(features, self.c2f.level_inputs(indices), slice(None))
+        return critic(critic.embed(features), self.c2f.level_inputs(indices), slice(None))
 
     def q_from_logits(self, logits: th.Tensor) -> th.Tensor:
         """Expected Q per bin: ``[..., atoms]`` -> ``[...]``."""
@@ -201,22 +266,26 @@ class CQNPolicy(C2FPolicy):
             return logits.squeeze(-1)
         return expectation(F.softmax(logits, dim=-1), self.support)
 
-    def zoom_in(self, features: th.Tensor, target: bool = False, random_ties: bool = True) -> th.Tensor:
+    def zoom_in(self, features: th.Tensor, target: bool = False, random_if_flat: bool = True) -> th.Tensor:
         """Greedy coarse-to-fine action selection: one critic call per level.
 
+        :param random_if_flat: draw a bin uniformly where all bins are within ``1e-4`` (the authors'
+            rule, for exploration and targets); exact ties are always broken uniformly
         :return: bin indices ``[N, L, D]``
         """
         critic = self.critic_target if target else self.critic
         n = features.shape[0]
+        embedded = critic.embed(features)  # trunks once per observation, not per level
         low = th.full((n, self.action_dim), -1.0, device=features.device)
         width = th.full_like(low, 2.0)
         chosen = []
         # Fold the dueling head once for all levels when the batch is large enough for folding to pay.
-        head = critic.head_parameters() if n >= self.net_arch[-1] else None
+        fold = critic.value_stream is None and n >= self.net_arch[-1]
+        head = critic.head_parameters() if fold else None
         for level in range(self.levels):
             centroid = (low + width / 2.0).unsqueeze(1)
-            q = self.q_from_logits(critic(features, centroid, slice(level, level + 1), head))[:, 0]  # [N, D, B]
-            idx = pick_bins(q, random_ties)
+            q = self.q_from_logits(critic(embedded, centroid, slice(level, level + 1), head))[:, 0]  # [N, D, B]
+            idx = pick_bins(q, random_if_flat)
             chosen.append(idx)
             low, width = refine(low, width, idx, self.bins)
         return th.stack(chosen, dim=1)
@@ -230,7 +299,7 @@ class CQNPolicy(C2FPolicy):
     # --- acting -------------------------------------------------------------------------------
     def _act(self, observation: PyTorchObs, deterministic: bool) -> th.Tensor:
         features = self.extract(observation)
-        indices = self.zoom_in(features, target=self.act_with == "target", random_ties=not deterministic)
+        indices = self.zoom_in(features, target=self.act_with == "target", random_if_flat=not deterministic)
         actions = self.c2f.decode(indices)
         if not deterministic and self.exploration_std > 0:
             noisy = (actions + self.exploration_std * th.randn_like(actions)).clamp(-1.0, 1.0)
@@ -245,6 +314,7 @@ class CQNPolicy(C2FPolicy):
             v_max=self.v_max,
             distributional=self.distributional,
             dueling=self.dueling,
+            shared_dueling_body=self.shared_dueling_body,
             net_arch=self.net_arch,
             act_with=self.act_with,
             exploration_std=self.exploration_std,

@@ -106,12 +106,12 @@ def test_cli_writes_loadable_dataset(tmp_path) -> None:
 def test_every_registered_task_has_a_scripted_expert() -> None:
     from metaworld.policies import ENV_POLICY_MAP
 
-    for env_id in c2f_envs.list_tasks():
+    for env_id in c2f_envs.list_tasks("metaworld"):
         assert c2f_envs.TASKS[env_id].mw_name in ENV_POLICY_MAP
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("env_id", c2f_envs.list_tasks())
+@pytest.mark.parametrize("env_id", c2f_envs.list_tasks("metaworld"))
 def test_every_task_gives_demos_in_both_modes(env_id: str) -> None:
     for control in ("joint_delta", "ee_delta"):
         episodes = generate_demos(env_id, 2, control=control)

@@ -19,13 +19,14 @@ CHECK_TASKS = ("C2F/MW-drawer-open-v3", "C2F/MW-pick-place-v3")
 
 
 def test_registration_lists_at_least_20_tasks() -> None:
-    ids = c2f_envs.list_tasks()
+    ids = c2f_envs.list_tasks("metaworld")
     assert len(ids) >= 20
     assert len(set(ids)) == len(ids)
     for env_id in ids:
         spec = gym.spec(env_id)
         assert env_id.startswith(c2f_envs.ID_PREFIX)
-        assert spec.entry_point == "c2f_envs.metaworld_env:MetaWorldC2FEnv"
+        assert spec.entry_point == "c2f_envs.registration:make_env"  # takes frame_stack=K for any suite
+        assert spec.kwargs["env_entry_point"] == "c2f_envs.metaworld_env:MetaWorldC2FEnv"
         assert 0 < spec.max_episode_steps <= 500
 
 

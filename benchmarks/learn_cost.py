@@ -1,0 +1,175 @@
+"""Per-step cost of ``learn()`` over a run: does it stay flat? (regression check for issue 15)
+
+Trains each algorithm on a Meta-World task (state observations, scripted demos) for
+``--chunks`` x ``--chunk`` env steps after a warm-up chunk, calling
+``learn(chunk, reset_num_timesteps=False)`` and timing each call. A run passes when the
+per-step cost of the last chunk is at most ``--max-growth`` (1.2) times that of the first chunk
+after warm-up. The per-step cost is then compared with its parts measured in isolation on the
+final model: one update (``train``), one stochastic ``predict`` and one env step.
+
+``--plain-logsumexp`` adds an ARSQ run with ``torch.logsumexp`` in place of the floored one
+(the code before the fix), to show the mechanism: subnormal floats in the backward pass.
+
+Usage::
+
+    python benchmarks/learn_cost.py      # writes benchmarks/results/learn_cost.{json,md}
+
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import torch as th
+
+import c2f_envs
+import sb3_c2f.arsq.policies as arsq_policies
+from sb3_c2f import ARSQ, CQN
+
+RESULTS = Path(__file__).parent / "results"
+ALGOS = {"cqn": CQN, "arsq": ARSQ}
+
+
+def settings(batch: int, width: int, seed: int) -> dict[str, Any]:
+    """The settings of the issue's report: 128 + 128 rows, learning from the first step, 256 x 256."""
+    return {
+        "batch_size": batch,
+        "demo_batch_size": batch,
+        "learning_starts": 0,
+        "policy_kwargs": {"net_arch": [width, width]},
+        "seed": seed,
+    }
+
+
+def time_parts(model: Any, env_id: str, batch: int, n: int) -> dict[str, float]:
+    """ms of one update, one stochastic predict and one env step, each alone."""
+    start = time.perf_counter()
+    model.train(gradient_steps=n, batch_size=batch)
+    update = (time.perf_counter() - start) / n * 1000
+    env = gym.make(env_id)
+    obs, _ = env.reset(seed=123)
+    start = time.perf_counter()
+    for _ in range(5 * n):
+        model.predict(obs, deterministic=False)
+    predict = (time.perf_counter() - start) / (5 * n) * 1000
+    start = time.perf_counter()
+    for _ in range(5 * n):
+        obs, _, term, trunc, _ = env.step(env.action_space.sample())
+        if term or trunc:
+            obs, _ = env.reset()
+    step = (time.perf_counter() - start) / (5 * n) * 1000
+    env.close()
+    return {"update_ms": update, "predict_ms": predict, "env_step_ms": step}
+
+
+def run(name: str, algo: str, env_id: str, demos: list, args: argparse.Namespace) -> dict[str, Any]:
+    model = ALGOS[algo]("MlpPolicy", env_id, demonstrations=demos, **settings(args.batch, args.width, args.seed))
+    start = time.perf_counter()
+    model.learn(args.warmup, reset_num_timesteps=False)
+    warmup_ms = (time.perf_counter() - start) / args.warmup * 1000
+    chunk_ms = []
+    for i in range(args.chunks):
+        start = time.perf_counter()
+        model.learn(args.chunk, reset_num_timesteps=False)
+        chunk_ms.append((time.perf_counter() - start) / args.chunk * 1000)
+        print(f"{name}: chunk {i + 1}/{args.chunks}: {chunk_ms[-1]:.1f} ms/step", flush=True)
+    parts = time_parts(model, env_id, args.batch, args.parts_n)
+    parts_sum = sum(parts.values())
+    growth = chunk_ms[-1] / chunk_ms[0]
+    return {
+        "algo": algo,
+        "warmup_ms_per_step": warmup_ms,
+        "chunk_ms_per_step": chunk_ms,
+        "growth_last_over_first": growth,
+        "passes": growth <= args.max_growth,
+        **parts,
+        "parts_sum_ms": parts_sum,
+        "last_chunk_over_parts": chunk_ms[-1] / parts_sum,
+        "episodes": len(model.ep_info_buffer),
+        "demo_rows_end": model.replay_buffer.n_demo_rows,
+        "relabelled_episodes": model.replay_buffer.n_relabelled,
+    }
+
+
+def markdown(results: dict[str, Any]) -> str:
+    a = results["args"]
+    lines = [
+        "# learn() cost over a run (issue 15)",
+        "",
+        f"`python benchmarks/learn_cost.py` on `{a['env']}` (state, {a['demos']} scripted demos, "
+        f"{a['batch']} online + {a['batch']} demo rows, {a['width']}x{a['width']}, learning_starts=0, "
+        f"seed {a['seed']}), torch threads {results['torch_threads']}, load average "
+        f"{results['loadavg_start'][0]:.2f} at the start. A {a['warmup']}-step warm-up, then {a['chunks']} chunks of "
+        f"{a['chunk']} steps, each one `learn(chunk, reset_num_timesteps=False)`; parts timed alone on the final "
+        "model (update: `train`, predict: stochastic, one observation; env step: random actions).",
+        "",
+        "| run | ms/step per chunk | last / first | passes (<= "
+        f"{a['max_growth']}x) | update ms | predict ms | env step ms | sum of parts | last chunk / parts |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, r in results["runs"].items():
+        chunks = ", ".join(f"{x:.0f}" for x in r["chunk_ms_per_step"])
+        lines.append(
+            f"| {name} | {chunks} | {r['growth_last_over_first']:.2f}x | {'yes' if r['passes'] else 'NO'} | "
+            f"{r['update_ms']:.1f} | {r['predict_ms']:.2f} | {r['env_step_ms']:.2f} | {r['parts_sum_ms']:.1f} | "
+            f"{r['last_chunk_over_parts']:.2f}x |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--env", default="C2F/MW-pick-place-v3")
+    parser.add_argument("--algos", nargs="+", default=["cqn", "arsq"], choices=sorted(ALGOS))
+    parser.add_argument("--demos", type=int, default=10)
+    parser.add_argument("--batch", type=int, default=128)
+    parser.add_argument("--width", type=int, default=256)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--warmup", type=int, default=200)
+    parser.add_argument("--chunk", type=int, default=400)
+    parser.add_argument("--chunks", type=int, default=5)
+    parser.add_argument("--parts-n", type=int, default=20, help="updates timed alone (5x as many predicts/steps)")
+    parser.add_argument("--max-growth", type=float, default=1.2)
+    parser.add_argument("--plain-logsumexp", action="store_true", help="also run ARSQ as before the fix")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (1: leaves the other core alone)")
+    parser.add_argument("--out", default=str(RESULTS / "learn_cost"))
+    args = parser.parse_args()
+    th.set_num_threads(args.threads)
+    demos = c2f_envs.generate_demos(args.env, args.demos, seed=args.seed)
+    results: dict[str, Any] = {
+        "args": vars(args),
+        "torch_threads": th.get_num_threads(),
+        "cpu": platform.processor() or platform.machine(),
+        "loadavg_start": os.getloadavg(),
+        "runs": {},
+    }
+    for algo in args.algos:
+        results["runs"][algo] = run(algo, algo, args.env, demos, args)
+    if args.plain_logsumexp:
+        fixed = arsq_policies.floored_logsumexp
+        arsq_policies.floored_logsumexp = th.logsumexp  # type: ignore[assignment]
+        try:
+            results["runs"]["arsq, plain logsumexp (before the fix)"] = run("arsq-plain", "arsq", args.env, demos, args)
+        finally:
+            arsq_policies.floored_logsumexp = fixed
+    results["loadavg_end"] = os.getloadavg()
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.with_suffix(".json").write_text(json.dumps(results, indent=2, default=float))
+    out.with_suffix(".md").write_text(markdown(results))
+    print(markdown(results))
+    failed = [name for name, r in results["runs"].items() if r["passes"] is False and "before" not in name]
+    verdict = f"FAILED: {failed}" if failed else "all flat"
+    print(f"wrote {out.with_suffix('.json')} and {out.with_suffix('.md')}; {verdict}")
+    raise SystemExit(1 if failed else 0)
+
+
+if __name__ == "__main__":
+    main()

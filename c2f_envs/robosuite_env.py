@@ -1,0 +1,499 @@
+"""A sparse-reward robosuite 1.5 environment (Panda arm) with joint-delta control and pixel observations.
+
+MuJoCo and robosuite are imported inside :class:`RobosuiteC2FEnv` so that importing :mod:`c2f_envs`
+stays cheap.
+"""
+
+from __future__ import annotations
+
+import atexit
+import logging
+import os
+import sys
+import weakref
+from collections.abc import Sequence
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from c2f_envs.metaworld_env import CONTROL_MODES, OBS_MODES, PROPRIO_KEY, _import_mujoco, _valid_choice
+
+#: robosuite environments of the suite (single Panda arm; Wipe and the two-arm tasks are left out).
+RS_TASK_NAMES = (
+    "Lift",
+    "Stack",
+    "Door",
+    "PickPlaceCan",
+    "NutAssemblyRound",
+    "NutAssemblySquare",
+)
+#: Cameras of robosuite's single-arm scenes (``sideview`` is missing from the PickPlace scenes).
+CAMERAS = ("agentview", "frontview", "birdview", "sideview", "robot0_robotview", "robot0_eye_in_hand")
+#: The proprioceptive vector: 7 joint positions and the gripper opening.
+PROPRIO_DIM = 8
+#: Eef position (3) and quaternion (4, xyzw as robosuite gives it) follow the proprioceptive part.
+EEF_DIM = 7
+#: Width of the Panda gripper when fully open (two fingers of 4 cm travel each), for the opening in [0, 1].
+_GRIPPER_TRAVEL = 0.08
+#: Bound of the eef and object-state entries of the state observation (m, rad, or unitless).
+_SCENE_BOUND = 10.0
+_LOGGER_NAME = "robosuite_logs"
+
+#: Envs holding an OpenGL renderer: closed at exit, before MuJoCo's own exit hook terminates EGL.
+_OPEN_RENDERERS: weakref.WeakSet[RobosuiteC2FEnv] = weakref.WeakSet()
+
+
+def _close_renderers() -> None:
+    for env in list(_OPEN_RENDERERS):
+        env._close_renderer()
+
+
+class _DropBelowError(logging.Filter):
+    def filter(self, record: logging.LogRecord) -> bool:
+        return record.levelno >= logging.ERROR
+
+
+def _import_robosuite() -> Any:
+    """Import robosuite without its import-time chatter.
+
+    Importing robosuite logs warnings about a missing private macro file and optional packages, and every
+    env creation logs the controller file it loads; none of them concern this suite. The logger is kept
+    at WARNING afterwards so that robosuite's real warnings still show.
+    """
+    logger = logging.getLogger(_LOGGER_NAME)
+    if "robosuite" not in sys.modules:
+        quiet = _DropBelowError()
+        logger.addFilter(quiet)
+        try:
+            import robosuite
+        finally:
+            logger.removeFilter(quiet)
+    import robosuite
+
+    logger.setLevel(logging.WARNING)
+    return robosuite
+
+
+def simplify_meshes(model: Any, cell: float) -> tuple[int, int]:
+    """Coarsen the visual-only meshes of ``model`` in place by vertex clustering on a ``cell``-metre grid.
+
+    Rendering robosuite's scenes on a CPU (llvmpipe) is bound by the ~170k triangles of the Panda and its
+    mount, not by the image size: merging each mesh's vertices per grid cell and dropping the collapsed
+    triangles cuts a frame's cost by 2-3x with no visible change at 84x84. Only meshes of geoms that never
+    collide are touched (physics never reads their faces); vertices, normals and texture coordinates are
+    kept, each face keeps its own corners' normal and texture indices, and the surviving faces are
+    written to the front of the mesh's face block with ``mesh_facenum`` shortened. It must run before the
+    renderer is created (the renderer uploads meshes once).
+
+    :return: the number of faces of the touched meshes before and after.
+    """
+    import mujoco
+
+    mesh_geoms: dict[int, list[int]] = {}
+    for g in np.flatnonzero(model.geom_type == mujoco.mjtGeom.mjGEOM_MESH):
+        mesh_geoms.setdefault(int(model.geom_dataid[g]), []).append(int(g))
+    before = after = 0
+    for mesh, geoms in mesh_geoms.items():
+        if any(model.geom_contype[g] or model.geom_conaffinity[g] for g in geoms):
+            continue
+        vadr, vnum = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
+        fadr, fnum = model.mesh_faceadr[mesh], model.mesh_facenum[mesh]
+        faces = model.mesh_face[fadr : fadr + fnum]
+        cells = np.floor(model.mesh_vert[vadr : vadr + vnum] / cell).astype(np.int64)
+        _, first, cluster = np.unique(cells, axis=0, return_index=True, return_inverse=True)
+        merged = first[cluster.reshape(-1)][faces]  # each vertex replaced by its cluster's first vertex
+        keep = np.flatnonzero(
+            (merged[:, 0] != merged[:, 1]) & (merged[:, 1] != merged[:, 2]) & (merged[:, 0] != merged[:, 2])
+        )
+        _, unique = np.unique(np.sort(merged[keep], axis=1), axis=0, return_index=True)
+        keep = keep[np.sort(unique)]
+        n = len(keep)
+        normals = model.mesh_facenormal[fadr : fadr + fnum][keep]
+        model.mesh_face[fadr : fadr + n] = merged[keep]
+        model.mesh_facenormal[fadr : fadr + n] = normals
+        if model.mesh_texcoordadr[mesh] >= 0:
+            texcoords = model.mesh_facetexcoord[fadr : fadr + fnum][keep]
+            model.mesh_facetexcoord[fadr : fadr + n] = texcoords
+        model.mesh_facenum[mesh] = n
+        before += int(fnum)
+        after += n
+    return before, after
+
+
+def _controller_config(robosuite: Any, control: str) -> dict[str, Any]:
+    """The composite controller config of the Panda: OSC_POSE (``ee_delta``) or absolute JOINT_POSITION."""
+    from robosuite.controllers import load_composite_controller_config
+
+    config = load_composite_controller_config(controller="BASIC", robot="Panda")
+    arm = dict(config["body_parts"]["right"])
+    if control == "joint_delta":
+        # Stepping is done by this env in joint_delta mode; robosuite's controller only has to exist (and
+        # accept absolute targets, should anything call it).
+        arm.update(type="JOINT_POSITION", input_type="absolute", kp=1000, damping_ratio=1, qpos_limits=None)
+        arm.pop("output_max", None)
+        arm.pop("output_min", None)
+    # Only the arm: the BASIC config also names parts the Panda lacks, and robosuite warns at every reset.
+    config["body_parts"] = {"right": arm}
+    return config
+
+
+class RobosuiteC2FEnv(gym.Env):
+    """One robosuite task with the Panda arm, a sparse reward, joint-delta or OSC control and pixels.
+
+    Reward is ``1.0`` on the step the task succeeds (robosuite's ``_check_success``), which terminates
+    the episode, and ``0.0`` otherwise; ``info["is_success"]`` is set on every step and on reset. Object
+    placements and the arm's initial joint noise are drawn at every reset by robosuite's samplers from a
+    generator seeded by this env's ``np_random``, so ``reset(seed=s)`` reproduces an episode start
+    exactly. Resets are soft (robosuite's ``hard_reset=False``: 2-5 ms instead of a 1-3 s model rebuild).
+    Time limits come from the registration (:data:`c2f_envs.tasks.RS_TASKS`), not from this class.
+
+    :param task: robosuite environment name, one of :data:`RS_TASK_NAMES`.
+    :param control: ``"joint_delta"`` (default): 8-d action in [-1, 1], 7 arm joint-target deltas scaled
+        by ``max_joint_delta`` rad and the gripper (+1 closes, -1 opens, at robosuite's gripper speed); the
+        arm is driven by computed-torque PD control (robosuite's JOINT_POSITION law, gravity compensated,
+        torques clipped to the Panda's actuator limits) towards accumulated joint targets. ``"ee_delta"``:
+        robosuite's OSC_POSE controller, 7-d action (eef position delta of up to 5 cm, axis-angle rotation
+        delta of up to 0.5 rad, gripper), robosuite's own stepping.
+    :param obs: ``"state"`` (default): a float32 vector ``[7 joint positions, gripper opening, eef
+        position (3), eef quaternion (4), robosuite's object-state vector]``; ``"pixels"``: a Dict of one
+        uint8 ``(image_size, image_size, 3)`` image per camera; ``"pixels+state"``: the same Dict plus
+        ``"proprio"``, the 8-d float32 vector of joint positions and gripper opening.
+    :param cameras: camera names for pixel observations (default ``("agentview",)``), from :data:`CAMERAS`
+        (the PickPlace scenes have no ``sideview``).
+    :param image_size: height and width of each image in pixels (default 84).
+    :param render_mode: ``None`` or ``"rgb_array"`` (``render()`` returns the first camera's image).
+    :param max_joint_delta: largest joint-target change per step, in rad, for an action of magnitude 1.
+    :param kp: stiffness of the joint PD law in 1/s^2 (the torque is ``M (kp e + kd de) + bias``, ``kd =
+        2 sqrt(kp)``, critical damping).
+    :param max_tracking_error: bound on ``|target - q|`` per joint in rad (anti wind-up when blocked).
+    :param feedforward: move the PD set-point along a ramp through the step with the matching velocity
+        feed-forward (default), instead of a step change at the start of the step.
+    :param joint_limit_margin: how far (rad) a target may lie beyond a joint's range.
+    :param render_mesh_cell: grid cell (m) for coarsening the visual meshes before the first render (see
+        :func:`simplify_meshes`); ``0`` renders the original meshes (2-3x slower on a CPU).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+
+    def __init__(
+        self,
+        task: str,
+        *,
+        control: str = "joint_delta",
+        obs: str = "state",
+        cameras: Sequence[str] | str = ("agentview",),
+        image_size: int = 84,
+        render_mode: str | None = None,
+        max_joint_delta: float = 0.05,
+        kp: float = 1000.0,
+        max_tracking_error: float = 0.25,
+        feedforward: bool = True,
+        joint_limit_margin: float = 0.0,
+        render_mesh_cell: float = 0.008,
+    ) -> None:
+        super().__init__()
+        _valid_choice("task", task, RS_TASK_NAMES)
+        _valid_choice("control", control, CONTROL_MODES)
+        _valid_choice("obs", obs, OBS_MODES)
+        _valid_choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
+        cameras = (cameras,) if isinstance(cameras, str) else tuple(cameras)
+        if not cameras:
+            raise ValueError(f"cameras must name at least one camera of {', '.join(CAMERAS)}")
+        for cam in cameras:
+            _valid_choice("camera", cam, CAMERAS)
+        if len(set(cameras)) != len(cameras):
+            raise ValueError(f"cameras must not repeat a camera: {cameras}")
+        if int(image_size) != image_size or image_size <= 0:
+            raise ValueError(f"image_size must be a positive int, got {image_size!r}")
+        if min(max_joint_delta, kp, max_tracking_error) <= 0 or min(joint_limit_margin, render_mesh_cell) < 0:
+            raise ValueError(
+                "max_joint_delta, kp and max_tracking_error must be > 0, joint_limit_margin and render_mesh_cell >= 0"
+            )
+
+        self._mujoco = _import_mujoco()
+        robosuite = _import_robosuite()
+        self.task = task
+        self.control = control
+        self.obs_mode = obs
+        self.cameras = cameras
+        self.image_size = int(image_size)
+        self.render_mode = render_mode
+        self.max_joint_delta = float(max_joint_delta)
+        self.kp = float(kp)
+        self.kd = 2.0 * float(np.sqrt(kp))
+        self.max_tracking_error = float(max_tracking_error)
+        self.feedforward = bool(feedforward)
+        self.joint_limit_margin = float(joint_limit_margin)
+        self.render_mesh_cell = float(render_mesh_cell)
+        #: The constructor arguments, for making copies of this env (e.g. for demo planning).
+        self.init_kwargs: dict[str, Any] = {
+            "task": task,
+            "control": control,
+            "obs": obs,
+            "cameras": cameras,
+            "image_size": self.image_size,
+            "render_mode": render_mode,
+            "max_joint_delta": self.max_joint_delta,
+            "kp": self.kp,
+            "max_tracking_error": self.max_tracking_error,
+            "feedforward": self.feedforward,
+            "joint_limit_margin": self.joint_limit_margin,
+            "render_mesh_cell": self.render_mesh_cell,
+        }
+
+        self._rs = robosuite.make(
+            task,
+            robots="Panda",
+            controller_configs=_controller_config(robosuite, control),
+            has_renderer=False,
+            has_offscreen_renderer=False,
+            use_camera_obs=False,
+            use_object_obs=True,
+            reward_shaping=False,
+            hard_reset=False,
+            # Time limits belong to the TimeLimit wrapper of the registration.
+            ignore_done=True,
+            # robosuite draws some of the model at construction from its generator (Lift's cube size):
+            # a fixed seed builds the same scene in every env, so that an episode replays in a fresh env.
+            # Placements are drawn at each reset from the reseeded generator (see reset).
+            seed=0,
+        )
+        self.model = self._rs.sim.model._model
+        self.data = self._rs.sim.data._data
+        scene_cameras = tuple(self.model.camera(i).name for i in range(self.model.ncam))
+        for cam in cameras:
+            _valid_choice(f"camera (of the {task} scene)", cam, tuple(c for c in CAMERAS if c in scene_cameras))
+
+        robot = self._rs.robots[0]
+        self._robot = robot
+        self._gripper = robot.gripper["right"]
+        self._arm_qpos = np.asarray(robot._ref_joint_pos_indexes)
+        self._arm_dof = np.asarray(robot._ref_joint_vel_indexes)
+        self._arm_act = np.asarray(robot._ref_arm_joint_actuator_indexes)
+        self._grip_qpos = np.asarray(robot._ref_gripper_joint_pos_indexes["right"])
+        self._grip_act = np.asarray(robot._ref_joint_gripper_actuator_indexes["right"])
+        self._eef_site = int(robot.eef_site_id["right"])
+        model = self.model
+        self._torque_low = model.actuator_ctrlrange[self._arm_act, 0].copy()
+        self._torque_high = model.actuator_ctrlrange[self._arm_act, 1].copy()
+        grip_range = model.actuator_ctrlrange[self._grip_act]
+        # robosuite's GRIP controller maps the gripper's [-1, 1] command onto the finger actuators' range.
+        self._grip_bias = grip_range.mean(axis=1)
+        self._grip_weight = 0.5 * (grip_range[:, 1] - grip_range[:, 0])
+        joint_ids = np.asarray(robot._ref_joint_indexes)
+        self._joint_low = model.jnt_range[joint_ids, 0].copy()
+        self._joint_high = model.jnt_range[joint_ids, 1].copy()
+        self._n_substeps = int(round(self._rs.control_timestep / self._rs.model_timestep))
+        self._target = np.zeros(len(self._arm_qpos))
+        self._mass = np.zeros((model.nv, model.nv))
+        self._arm_block = np.ix_(self._arm_dof, self._arm_dof)
+        self._renderer: Any = None
+        self._scene_option: Any = None
+
+        n_arm = len(self._arm_qpos)
+        act_dim = n_arm + 1 if control == "joint_delta" else int(self._rs.action_dim)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(act_dim,), dtype=np.float32)
+
+        self._rs.reset()
+        object_dim = len(self._object_state())
+        proprio_low = np.concatenate([self._joint_low, [0.0]]).astype(np.float32)
+        proprio_high = np.concatenate([self._joint_high, [1.0]]).astype(np.float32)
+        # Positions, quaternions, offsets and hinge angles of the scene all lie well within +-10.
+        scene = np.full(EEF_DIM + object_dim, _SCENE_BOUND, dtype=np.float32)
+        self._state_low = np.concatenate([proprio_low, -scene]).astype(np.float32)
+        self._state_high = np.concatenate([proprio_high, scene]).astype(np.float32)
+        if obs == "state":
+            self.observation_space = spaces.Box(self._state_low, self._state_high, dtype=np.float32)
+        else:
+            image_space = spaces.Box(0, 255, shape=(self.image_size, self.image_size, 3), dtype=np.uint8)
+            obs_spaces: dict[str, spaces.Space] = {cam: image_space for cam in cameras}
+            if obs == "pixels+state":
+                obs_spaces[PROPRIO_KEY] = spaces.Box(proprio_low, proprio_high, dtype=np.float32)
+            self.observation_space = spaces.Dict(obs_spaces)
+            self._renderer = self._make_renderer()
+
+    # ------------------------------------------------------------------ rendering
+    def _make_renderer(self) -> Any:
+        mujoco, model = self._mujoco, self.model
+        # Anti-aliasing, shadows and reflections cost several times the frame on a CPU (llvmpipe) for no
+        # visible gain at 84x84; the mesh detail is most of what remains. All before the first render: the
+        # renderer uploads the model once, and soft resets keep these edits.
+        model.vis.quality.offsamples = 0
+        model.light_castshadow[:] = 0
+        model.mat_reflectance[:] = 0
+        if self.render_mesh_cell > 0:
+            simplify_meshes(model, self.render_mesh_cell)
+        size = self.image_size
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, size)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, size)
+        try:
+            renderer = mujoco.Renderer(model, height=size, width=size)
+        except Exception as exc:
+            backend = os.environ.get("MUJOCO_GL", "<unset>")
+            raise RuntimeError(
+                f"Could not create an offscreen MuJoCo renderer with MUJOCO_GL={backend} ({exc}). Pixel "
+                "observations need a headless OpenGL backend: set MUJOCO_GL=egl (Debian package libegl1, "
+                "plus libgl1-mesa-dri for a CPU) or MUJOCO_GL=osmesa (Debian package libosmesa6) in the "
+                "environment before mujoco is first imported."
+            ) from exc
+        # Visual meshes only, as robosuite's own renderer draws them (group 0 holds the collision meshes).
+        self._scene_option = mujoco.MjvOption()
+        self._scene_option.geomgroup[0] = 0
+        if not _OPEN_RENDERERS:
+            # Registered after MuJoCo's GL hooks, so it runs before them (exit hooks run last-in first-out).
+            atexit.unregister(_close_renderers)
+            atexit.register(_close_renderers)
+        _OPEN_RENDERERS.add(self)
+        return renderer
+
+    def _close_renderer(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        _OPEN_RENDERERS.discard(self)
+
+    def _render_camera(self, camera: str) -> np.ndarray:
+        # mujoco.Renderer returns rows top-down already; robosuite's own renderer returns them bottom-up
+        # (its images need a [::-1]), which this env does not use.
+        self._renderer.update_scene(self.data, camera=camera, scene_option=self._scene_option)
+        return self._renderer.render()
+
+    def render(self) -> np.ndarray | None:
+        """Return the first camera's uint8 image when ``render_mode="rgb_array"``, else ``None``."""
+        if self.render_mode != "rgb_array":
+            return None
+        if self._renderer is None:
+            self._renderer = self._make_renderer()
+        return self._render_camera(self.cameras[0])
+
+    # ------------------------------------------------------------------ observations
+    def _object_state(self) -> np.ndarray:
+        rs = self._rs
+        rs._update_observables(force=True)
+        values = [
+            np.atleast_1d(ob.obs)
+            for ob in rs._observables.values()
+            if ob.modality == "object" and ob.is_enabled() and ob.is_active()
+        ]
+        return np.concatenate(values).astype(np.float64) if values else np.zeros(0)
+
+    def _proprio(self) -> np.ndarray:
+        fingers = self.data.qpos[self._grip_qpos]
+        opening = (fingers[0] - fingers[1]) / _GRIPPER_TRAVEL
+        return np.append(self.data.qpos[self._arm_qpos], opening).astype(np.float32)
+
+    def _get_obs(self) -> np.ndarray | dict[str, np.ndarray]:
+        proprio = np.clip(self._proprio(), self._state_low[:PROPRIO_DIM], self._state_high[:PROPRIO_DIM])
+        if self.obs_mode == "state":
+            scene = np.concatenate([self.eef_position, self._eef_quat(), self._object_state()])
+            return np.concatenate([proprio, np.clip(scene, -_SCENE_BOUND, _SCENE_BOUND).astype(np.float32)])
+        out: dict[str, np.ndarray] = {cam: self._render_camera(cam) for cam in self.cameras}
+        if self.obs_mode == "pixels+state":
+            out[PROPRIO_KEY] = proprio
+        return out
+
+    def _eef_quat(self) -> np.ndarray:
+        quat = np.zeros(4)
+        self._mujoco.mju_mat2Quat(quat, self.data.site_xmat[self._eef_site])
+        return np.roll(quat, -1)  # MuJoCo's wxyz to robosuite's xyzw
+
+    @property
+    def robosuite_env(self) -> Any:
+        """The wrapped robosuite environment (for scripted experts and inspection)."""
+        return self._rs
+
+    @property
+    def joint_positions(self) -> np.ndarray:
+        """Measured positions of the 7 arm joints (rad)."""
+        return self.data.qpos[self._arm_qpos].copy()
+
+    @property
+    def joint_targets(self) -> np.ndarray:
+        """Current joint targets of the PD controller (rad); only meaningful with ``control="joint_delta"``."""
+        return self._target.copy()
+
+    @property
+    def eef_position(self) -> np.ndarray:
+        """World position of the gripper's grip site (between the fingertips)."""
+        return self.data.site_xpos[self._eef_site].copy()
+
+    @property
+    def eef_rotation(self) -> np.ndarray:
+        """World rotation matrix (3x3) of the grip site."""
+        return self.data.site_xmat[self._eef_site].reshape(3, 3).copy()
+
+    def eef_jacobian(self) -> np.ndarray:
+        """The grip site's 6x7 Jacobian (translation rows, then rotation) with respect to the arm joints."""
+        jacp = np.zeros((3, self.model.nv))
+        jacr = np.zeros((3, self.model.nv))
+        self._mujoco.mj_jacSite(self.model, self.data, jacp, jacr, self._eef_site)
+        return np.vstack([jacp[:, self._arm_dof], jacr[:, self._arm_dof]])
+
+    @property
+    def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper limits of the 7 arm joints (rad)."""
+        return self._joint_low.copy(), self._joint_high.copy()
+
+    # ------------------------------------------------------------------ gym API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray | dict[str, np.ndarray], dict[str, Any]]:
+        """Reset the task; placements and initial joint noise come from ``np_random`` (seeded by ``seed``)."""
+        super().reset(seed=seed)
+        # robosuite's samplers and robot reset share the env's Generator object: reseed it in place.
+        child = np.random.default_rng(self.np_random.integers(2**63))
+        self._rs.rng.bit_generator.state = child.bit_generator.state
+        self._rs.reset()
+        self._target = self.data.qpos[self._arm_qpos].copy()
+        return self._get_obs(), {"is_success": False}
+
+    def step(
+        self, action: np.ndarray
+    ) -> tuple[np.ndarray | dict[str, np.ndarray], SupportsFloat, bool, bool, dict[str, Any]]:
+        """Apply one action (20 Hz: 25 physics steps of 2 ms) and return the sparse reward."""
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != self.action_space.shape:
+            raise ValueError(f"Expected an action of shape {self.action_space.shape}, got {action.shape}")
+        action = np.clip(action, -1.0, 1.0)
+        if self.control == "ee_delta":
+            self._rs.step(action)
+        else:
+            self._joint_step(action)
+        success = bool(self._rs._check_success())
+        return self._get_obs(), float(success), success, False, {"is_success": success}
+
+    def _joint_step(self, action: np.ndarray) -> None:
+        # robosuite's own step runs its controller stack in Python at every 2 ms substep (~75% of a step);
+        # this loop applies the same computed-torque law directly, 3-4x faster.
+        mujoco, model, data = self._mujoco, self.model, self.data
+        q = data.qpos[self._arm_qpos]
+        start = self._target
+        target = start + action[:7] * self.max_joint_delta
+        target = np.clip(target, q - self.max_tracking_error, q + self.max_tracking_error)
+        target = np.clip(target, self._joint_low - self.joint_limit_margin, self._joint_high + self.joint_limit_margin)
+        self._target = target
+        # The gripper command moves robosuite's gripper state (its speed per step), as its GRIP controller does.
+        grip = self._gripper.format_action(action[7:8])
+        data.ctrl[self._grip_act] = self._grip_bias + self._grip_weight * grip
+        n_sub = self._n_substeps
+        velocity = (target - start) / (n_sub * model.opt.timestep) if self.feedforward else np.zeros(len(target))
+        arm, arm_block = self._arm_dof, self._arm_block
+        for k in range(n_sub):
+            mujoco.mj_step1(model, data)
+            setpoint = start + (target - start) * ((k + 1) / n_sub) if self.feedforward else target
+            accel = self.kp * (setpoint - data.qpos[self._arm_qpos]) + self.kd * (velocity - data.qvel[arm])
+            mujoco.mj_fullM(model, self._mass, data.qM)
+            torque = self._mass[arm_block] @ accel + data.qfrc_bias[arm]
+            # np.minimum/maximum: np.clip costs more than the physics on 7-vectors.
+            data.ctrl[self._arm_act] = np.minimum(np.maximum(torque, self._torque_low), self._torque_high)
+            mujoco.mj_step2(model, data)
+        self._rs.timestep += 1
+        self._rs.cur_time += self._rs.control_timestep
+
+    def close(self) -> None:
+        """Free the renderer and the simulation."""
+        self._close_renderer()
+        self._rs.close()
+        super().close()

@@ -1,0 +1,329 @@
+"""The algorithms of the benchmark: their classes, their zoo configs, and how each one gets the demos.
+
+Every algorithm sees the same scripted episodes:
+
+- ``cqn`` and ``arsq`` take them as ``demonstrations=`` (their own demo-augmented buffer, BC loss).
+- ``sac``, ``td3`` (stable-baselines3), ``tqc`` and ``crossq`` (sb3-contrib) get
+  :class:`BaselineDemoReplayBuffer` (a :class:`~sb3_c2f.common.buffers.DemoReplayBuffer`;
+  ``BaselineDemoDictReplayBuffer`` for Dict observations) as their ``replay_buffer_class``; its
+  demo store is filled with the episodes before training (observations through
+  :func:`~sb3_c2f.common.demos.match_observations`, actions scaled to ``[-1, 1]`` with
+  ``policy.scale_action``). A batch of the algorithm's ``batch_size`` rows holds
+  ``demo_batch_size`` demo rows (default: half, the 50/50 batches of RLPD) and online rows for the
+  rest. The baselines' losses are unchanged: they read ``rewards``, ``dones`` and ``discounts``
+  (n-step returns when ``n_steps > 1``) and ignore ``is_demo``.
+
+Hyperparameters come from ``zoo_configs/<algo>.yml`` (rl-zoo3 format). Keys that are not
+arguments of the algorithm:
+
+- zoo keys ``n_timesteps`` (ignored: the benchmark's ``--steps`` is the budget for all), ``policy``,
+  ``n_envs``, ``env_kwargs``, ``policy_kwargs`` (a string evaluated with ``th`` and ``nn`` in scope),
+  ``noise_type``/``noise_std`` (TD3), schedules such as ``lin_3e-4``;
+- ``demo_action_scaling: true``: wrap the env with ``DemoActionScaling.from_demos(env, demos,
+  keep_dims=(-1,))`` and pass the demos in its units (CQN paper, appendix B);
+- for the baselines, ``demo_batch_size`` (default ``batch_size // 2``), ``demo_buffer_size``,
+  ``n_steps`` and ``relabel_successes`` go to the demo buffer.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, cast
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+import yaml
+from gymnasium import spaces
+from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.utils import LinearSchedule
+
+from sb3_c2f.common.buffers import DemoDictReplayBuffer, DemoReplayBuffer
+from sb3_c2f.common.demos import Episode, check_actions, episode_length, match_observations
+from sb3_c2f.common.wrappers import DemoActionScaling
+from sb3_c2f.zoo import config_dir
+
+
+class BaselineDemoReplayBuffer(DemoReplayBuffer):
+    """:class:`DemoReplayBuffer` whose ``sample(batch_size)`` returns ``batch_size`` rows in all.
+
+    The demo buffer adds ``demo_batch_size`` demo rows to ``batch_size`` online rows; SB3-style
+    ``train()`` code may assume that a batch has exactly ``batch_size`` rows (TQC reshapes its
+    quantiles with it, CrossQ splits its joint forward pass with it), so the online part is
+    ``batch_size - demo_batch_size`` here.
+    """
+
+    def sample(self, batch_size: int, env: Any = None) -> Any:
+        if self.n_demo_rows == 0 or self.demo_batch_size == 0:
+            return super().sample(batch_size, env)
+        if self.demo_batch_size >= batch_size:
+            raise ValueError(
+                f"demo_batch_size ({self.demo_batch_size}) must be smaller than the algorithm's batch_size "
+                f"({batch_size}), which counts online and demo rows together"
+            )
+        return super().sample(batch_size - self.demo_batch_size, env)
+
+
+class BaselineDemoDictReplayBuffer(BaselineDemoReplayBuffer, DemoDictReplayBuffer):  # type: ignore[misc]
+    """:class:`BaselineDemoReplayBuffer` for Dict observation spaces."""
+
+
+@dataclass(frozen=True)
+class AlgoInfo:
+    """Where an algorithm lives and how it takes demonstrations.
+
+    :param module: module that defines the class
+    :param cls: class name
+    :param takes_demos: ``True`` for the coarse-to-fine algorithms (``demonstrations=``);
+        ``False`` for SB3-style baselines, which get a demo replay buffer
+    :param extra: what to install when the module is missing
+    """
+
+    module: str
+    cls: str
+    takes_demos: bool
+    extra: str
+
+    def load(self) -> Any:
+        """The algorithm class (typed ``Any``: each has its own constructor arguments)."""
+        try:
+            module = importlib.import_module(self.module)
+        except ImportError as exc:
+            raise ImportError(f"{self.cls} needs {self.extra.split()[-1]}: {self.extra}") from exc
+        return getattr(module, self.cls)
+
+
+ALGOS: dict[str, AlgoInfo] = {
+    "cqn": AlgoInfo("sb3_c2f", "CQN", True, "pip install sb3-c2f"),
+    "arsq": AlgoInfo("sb3_c2f", "ARSQ", True, "pip install sb3-c2f"),
+    "sac": AlgoInfo("stable_baselines3", "SAC", False, "pip install stable-baselines3==2.9.2"),
+    "td3": AlgoInfo("stable_baselines3", "TD3", False, "pip install stable-baselines3==2.9.2"),
+    "tqc": AlgoInfo("sb3_contrib", "TQC", False, "pip install sb3-contrib==2.9.2"),
+    "crossq": AlgoInfo("sb3_contrib", "CrossQ", False, "pip install sb3-contrib==2.9.2"),
+}
+
+#: rl-zoo3 keys that are not algorithm arguments; the supported ones are handled here.
+_ZOO_KEYS = {"n_timesteps", "policy", "n_envs", "env_kwargs", "noise_type", "noise_std", "demo_action_scaling"}
+_UNSUPPORTED_ZOO_KEYS = {"normalize", "frame_stack", "env_wrapper", "vec_env_wrapper", "callback", "monitor_kwargs"}
+#: Demo-buffer settings that the baselines' configs may set (CQN/ARSQ take them as arguments).
+_BUFFER_KEYS = ("demo_batch_size", "demo_buffer_size", "n_steps", "relabel_successes")
+
+
+def check_algos(names: Sequence[str]) -> None:
+    """Raise a ``ValueError`` naming unknown algorithms, an ``ImportError`` naming a missing package."""
+    unknown = [n for n in names if n not in ALGOS]
+    if unknown:
+        raise ValueError(f"Unknown algorithm(s) {unknown}; choose from {', '.join(ALGOS)}")
+    for name in names:
+        ALGOS[name].load()
+
+
+def load_hyperparams(algo: str, env_id: str, conf_dir: str | Path | None = None) -> dict[str, Any]:
+    """The entry of ``env_id`` in ``<conf_dir>/<algo>.yml`` (``default`` when it has none, as rl-zoo3 does)."""
+    path = Path(conf_dir or config_dir()) / f"{algo}.yml"
+    if not path.exists():
+        raise FileNotFoundError(f"No hyperparameter file {path}: write one in rl-zoo3's format (see zoo_configs/)")
+    table = yaml.safe_load(path.read_text()) or {}
+    if env_id in table:
+        return dict(table[env_id])
+    if "default" in table:
+        warnings.warn(f"{path} has no entry for {env_id}: using its 'default' entry")
+        return dict(table["default"])
+    raise KeyError(f"{path} has no entry for {env_id} and no 'default' entry; add one")
+
+
+def init_params(cls: type) -> dict[str, inspect.Parameter]:
+    """Constructor parameters of ``cls``, following ``**kwargs`` up the class hierarchy (first default wins)."""
+    params: dict[str, inspect.Parameter] = {}
+    for klass in cls.__mro__:
+        if "__init__" not in vars(klass):
+            continue
+        found = inspect.signature(vars(klass)["__init__"]).parameters
+        for name, param in found.items():
+            if param.kind not in (param.VAR_KEYWORD, param.VAR_POSITIONAL) and name != "self":
+                params.setdefault(name, param)
+        if not any(p.kind == p.VAR_KEYWORD for p in found.values()):
+            break
+    return params
+
+
+def _eval_policy_kwargs(text: str) -> dict[str, Any]:
+    # The same namespace the zoo evaluates these strings in (torch as th, torch.nn as nn).
+    value = eval(text, {"th": th, "nn": th.nn})
+    if not isinstance(value, dict):
+        raise ValueError(f"policy_kwargs must evaluate to a dict, got {value!r}")
+    return value
+
+
+def _schedule(value: Any) -> Any:
+    """rl-zoo3's ``lin_<value>`` schedules (linear decay to 0 over the run); numbers pass through."""
+    if isinstance(value, str):
+        kind, _, initial = value.partition("_")
+        if kind != "lin":
+            raise ValueError(f"Unknown schedule {value!r}; rl-zoo3 schedules look like 'lin_3e-4'")
+        return LinearSchedule(float(initial), 0.0, 1.0)
+    return value
+
+
+@dataclass
+class BuiltRun:
+    """A model ready to learn, with what the runner needs to evaluate it and to record its config.
+
+    :param model: the algorithm instance
+    :param make_eval_env: builds the evaluation env (same wrappers as training, no Monitor)
+    :param hyperparams: the config entry as used (for ``config.yml``)
+    :param n_demo_episodes: demo episodes given to the model
+    """
+
+    model: OffPolicyAlgorithm
+    make_eval_env: Callable[[], gym.Env]
+    hyperparams: dict[str, Any]
+    n_demo_episodes: int
+
+
+class EnvFactory:
+    """Makes the task's env with the config's ``env_kwargs`` and, if asked, data-driven action scaling.
+
+    :param env_id: registered id
+    :param env_kwargs: keyword arguments of ``gym.make``
+    :param scaling: ``(low, high)`` bounds of :class:`DemoActionScaling`, or ``None``
+    """
+
+    def __init__(self, env_id: str, env_kwargs: dict[str, Any], scaling: tuple[np.ndarray, np.ndarray] | None):
+        self.env_id, self.env_kwargs, self.scaling = env_id, env_kwargs, scaling
+
+    def __call__(self) -> gym.Env:
+        env = gym.make(self.env_id, **self.env_kwargs)
+        if self.scaling is not None:
+            env = DemoActionScaling(env, *self.scaling)
+        return env
+
+
+def prepare(
+    algo: str, env_id: str, demos: list[Episode], conf_dir: str | Path | None = None
+) -> tuple[dict[str, Any], EnvFactory, list[Episode]]:
+    """Read the config entry and derive the env factory and the demos in the env's action units.
+
+    :return: ``(hyperparams, env_factory, demos)``; ``hyperparams`` is the raw config entry
+    """
+    hyperparams = load_hyperparams(algo, env_id, conf_dir)
+    bad = sorted(set(hyperparams) & _UNSUPPORTED_ZOO_KEYS)
+    if bad:
+        raise ValueError(
+            f"zoo_configs/{algo}.yml entry {env_id}: the benchmark runner does not support {bad}; remove them "
+            "(the runner builds the env itself: a Monitor, the task's time limit, optional demo action scaling)"
+        )
+    env_kwargs = dict(hyperparams.get("env_kwargs") or {})
+    scaling = None
+    if hyperparams.get("demo_action_scaling", False):
+        wrapped = DemoActionScaling.from_demos(gym.make(env_id, **env_kwargs), demos, keep_dims=(-1,))
+        scaling = (wrapped.low, wrapped.high)
+        demos = wrapped.scale_episodes(demos)
+        wrapped.close()
+    return hyperparams, EnvFactory(env_id, env_kwargs, scaling), demos
+
+
+def model_kwargs(
+    algo: str, hyperparams: dict[str, Any], action_space: spaces.Box, observation_space: spaces.Space, budget: int
+) -> dict[str, Any]:
+    """Constructor arguments of ``algo`` from a config entry (zoo keys translated, demo buffer set up).
+
+    :param budget: env steps of the run: the online store never needs more rows than that plus the demos
+    """
+    cls = ALGOS[algo].load()
+    params = init_params(cls)
+    kwargs = {k: v for k, v in hyperparams.items() if k not in _ZOO_KEYS}
+    if isinstance(kwargs.get("policy_kwargs"), str):
+        kwargs["policy_kwargs"] = _eval_policy_kwargs(kwargs["policy_kwargs"])
+    if "learning_rate" in kwargs:
+        kwargs["learning_rate"] = _schedule(kwargs["learning_rate"])
+    if isinstance(kwargs.get("train_freq"), list):
+        kwargs["train_freq"] = tuple(kwargs["train_freq"])
+    noise_type = hyperparams.get("noise_type")
+    if noise_type is not None:
+        dim = int(np.prod(action_space.shape))
+        sigma = float(hyperparams.get("noise_std", 0.1)) * np.ones(dim)
+        noise_cls = {"normal": NormalActionNoise, "ornstein-uhlenbeck": OrnsteinUhlenbeckActionNoise}.get(noise_type)
+        if noise_cls is None:
+            raise ValueError(f"Unknown noise_type {noise_type!r}; use 'normal' or 'ornstein-uhlenbeck'")
+        kwargs["action_noise"] = noise_cls(mean=np.zeros(dim), sigma=sigma)
+    if not ALGOS[algo].takes_demos:
+        buffer_kwargs = {k: kwargs.pop(k) for k in _BUFFER_KEYS if k in kwargs}
+        batch_size = kwargs.get("batch_size", params["batch_size"].default)
+        buffer_kwargs.setdefault("demo_batch_size", batch_size // 2)
+        buffer_kwargs["gamma"] = kwargs.get("gamma", params["gamma"].default)
+        kwargs["replay_buffer_class"] = (
+            BaselineDemoDictReplayBuffer if isinstance(observation_space, spaces.Dict) else BaselineDemoReplayBuffer
+        )
+        kwargs["replay_buffer_kwargs"] = {**buffer_kwargs, **(kwargs.get("replay_buffer_kwargs") or {})}
+    unknown = sorted(set(kwargs) - set(params))
+    if unknown:
+        raise ValueError(f"zoo_configs/{algo}.yml: {unknown} are not arguments of {cls.__name__} (nor zoo keys)")
+    # Memory: rows for the whole run are enough (FIFO never overwrites within the budget).
+    kwargs["buffer_size"] = min(int(kwargs.get("buffer_size", params["buffer_size"].default)), budget + 1)
+    return kwargs
+
+
+def demo_rows(demos: Sequence[Episode]) -> int:
+    return int(sum(episode_length(ep) for ep in demos))
+
+
+def fill_demo_store(model: OffPolicyAlgorithm, demos: Sequence[Episode]) -> int:
+    """Put ``demos`` (env action units) into a baseline's :class:`DemoReplayBuffer`, as CQN does for itself.
+
+    :return: the number of episodes in the demo store
+    """
+    buffer = model.replay_buffer
+    if not isinstance(buffer, DemoReplayBuffer):
+        raise TypeError(f"{type(model).__name__} has a {type(buffer).__name__}, not a DemoReplayBuffer")
+    assert isinstance(model.action_space, spaces.Box)
+    prepared: list[Episode] = []
+    for i, ep in enumerate(demos):
+        actions = check_actions(ep["actions"], model.action_space, i)
+        prepared.append(
+            cast(
+                Episode,
+                {
+                    **ep,
+                    "observations": match_observations(ep["observations"], model.observation_space, i),
+                    "actions": model.policy.scale_action(actions),
+                },
+            )
+        )
+    return buffer.add_episodes(prepared, as_demos=True)
+
+
+def build_model(
+    algo: str,
+    env: Any,
+    hyperparams: dict[str, Any],
+    demos: list[Episode],
+    seed: int,
+    budget: int,
+    device: str = "auto",
+) -> OffPolicyAlgorithm:
+    """A fresh model of ``algo`` on ``env`` with ``demos`` in its demo store (env action units)."""
+    info = ALGOS[algo]
+    cls = info.load()
+    kwargs = model_kwargs(algo, hyperparams, env.action_space, env.observation_space, budget + demo_rows(demos))
+    policy = hyperparams.get("policy", "MlpPolicy")
+    if info.takes_demos:
+        model = cls(policy, env, demonstrations=demos, seed=seed, device=device, verbose=0, **kwargs)
+    else:
+        model = cls(policy, env, seed=seed, device=device, verbose=0, **kwargs)
+        n = fill_demo_store(model, demos)
+        if n != len(demos):
+            warnings.warn(f"Only {n} of {len(demos)} demos are successful episodes; the others are online data only")
+    return model
+
+
+def load_model(algo: str, path: str | Path, env: Any, device: str = "auto") -> OffPolicyAlgorithm:
+    """Load a checkpointed model of ``algo`` onto ``env``."""
+    model: OffPolicyAlgorithm = ALGOS[algo].load().load(path, env=env, device=device)
+    return model

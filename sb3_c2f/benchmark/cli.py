@@ -1,0 +1,231 @@
+"""Command line of the head-to-head benchmark (``python -m sb3_c2f.benchmark``, ``sb3-c2f-benchmark``).
+
+With no arguments it runs the default head-to-head: CQN against SAC on two state-based Meta-World
+tasks, the same 10 scripted demos, one seed (about 15 minutes on 2 CPU cores). Examples::
+
+    python -m sb3_c2f.benchmark
+    python -m sb3_c2f.benchmark --tasks C2F/MW-drawer-open-v3 C2F/MW-button-press-v3 \\
+        --algos cqn arsq sac td3 --seeds 0 1 --steps 20000 --demos 10 --out runs/bench
+    python -m sb3_c2f.benchmark --out runs/bench --report-only          # rewrite the reports
+    python -m sb3_c2f.benchmark ... --backend ray --ray-address auto    # on a Ray cluster
+
+Running the same command again resumes unfinished runs from their last checkpoint and skips
+finished ones. See docs/benchmark.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib.util
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+#: The default head-to-head (sized for about 15 minutes on 2 cores; see docs/benchmark.md).
+DEFAULT_TASKS = ("C2F/MW-drawer-close-v3", "C2F/MW-coffee-button-v3")
+DEFAULT_ALGOS = ("cqn", "sac")
+DEFAULT_SEEDS = (0,)
+DEFAULT_STEPS = 3000
+DEFAULT_DEMOS = 10
+DEFAULT_OUT = "runs/bench"
+TOY_TASKS = ("C2F/FineReach-v0",)
+
+
+def available_cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def parser() -> argparse.ArgumentParser:
+    from sb3_c2f.benchmark.algos import ALGOS
+
+    p = argparse.ArgumentParser(
+        prog="sb3-c2f-benchmark", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument("--tasks", nargs="+", default=list(DEFAULT_TASKS), help="C2F/* env ids")
+    p.add_argument("--algos", nargs="+", default=list(DEFAULT_ALGOS), help=f"any of {', '.join(ALGOS)}")
+    p.add_argument("--seeds", nargs="+", type=int, default=list(DEFAULT_SEEDS))
+    p.add_argument("--steps", type=int, default=DEFAULT_STEPS, help="env-step budget of every run")
+    p.add_argument("--demos", type=int, default=DEFAULT_DEMOS, help="scripted demos per task (the same for all)")
+    p.add_argument("--out", default=DEFAULT_OUT, help="output folder (rl-zoo3 layout plus the reports)")
+    p.add_argument("--eval-every", type=int, default=None, help="env steps between evaluations (default: steps // 10)")
+    p.add_argument("--eval-episodes", type=int, default=25, help="held-out episodes per evaluation")
+    p.add_argument(
+        "--checkpoint-every", type=int, default=None, help="env steps between checkpoints (default: every evaluation)"
+    )
+    p.add_argument("--workers", type=int, default=None, help="runs in parallel (default: min(runs, cores))")
+    p.add_argument("--threads", type=int, default=None, help="torch threads per run (default: cores // workers)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local")
+    p.add_argument("--ray-address", default=None, help="address of a Ray cluster (default: start a local one)")
+    p.add_argument("--device", default="auto", help="torch device of the models")
+    p.add_argument("--conf-dir", default=None, help="folder of <algo>.yml files (default: the packaged zoo_configs)")
+    p.add_argument("--bootstrap-reps", type=int, default=2000, help="bootstrap resamples of the aggregate CIs")
+    p.add_argument("--report-only", action="store_true", help="only rewrite the reports from the runs in --out")
+    p.add_argument("--no-progress", action="store_true", help="plain log lines instead of the live table")
+    return p
+
+
+def _fail(message: str) -> SystemExit:
+    return SystemExit(f"sb3-c2f-benchmark: error: {message}")
+
+
+def check_tasks(tasks: Sequence[str]) -> None:
+    import c2f_envs
+
+    known = [*c2f_envs.list_tasks(), *TOY_TASKS]
+    unknown = [t for t in tasks if t not in known]
+    if unknown:
+        raise _fail(
+            f"unknown task(s) {unknown}: the benchmark needs tasks with scripted demos, i.e. "
+            f"{', '.join(TOY_TASKS)} or one of c2f_envs.list_tasks(), e.g. C2F/MW-drawer-open-v3"
+        )
+    if any(t.startswith(c2f_envs.ID_PREFIX) for t in tasks) and importlib.util.find_spec("metaworld") is None:
+        raise _fail("Meta-World tasks need the envs extra: pip install 'sb3-c2f[envs]'")
+
+
+def check_extras(backend: str) -> None:
+    missing = [m for m in ("rliable", "matplotlib") if importlib.util.find_spec(m) is None]
+    if missing:
+        raise _fail(f"the reports need {', '.join(missing)}: pip install 'sb3-c2f[benchmark]'")
+    if backend == "ray" and importlib.util.find_spec("ray") is None:
+        raise _fail("--backend ray needs Ray: pip install 'sb3-c2f[distributed]'")
+
+
+def make_demos(env_id: str, n: int) -> list[Any]:
+    """The task's scripted demos, reset seeds 0, 1, ... (the same for every algorithm and seed)."""
+    if env_id in TOY_TASKS:
+        from c2f_envs.toy import fine_reach_demos
+
+        return fine_reach_demos(n, seed=0)
+    import c2f_envs
+
+    return c2f_envs.generate_demos(env_id, n, seed=0)
+
+
+def demo_file(out: Path, env_id: str, n: int) -> Path:
+    """Generate the demos once per task and keep them in ``<out>/demos/`` (reused on resume)."""
+    from sb3_c2f.benchmark.runner import env_dir_name
+    from sb3_c2f.common.demos import save_episodes
+
+    path = out / "demos" / f"{env_dir_name(env_id)}_{n}.npz"
+    if not path.exists():
+        save_episodes(path, make_demos(env_id, n))
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    from sb3_c2f.benchmark.algos import check_algos
+    from sb3_c2f.benchmark.runner import RunSpec
+
+    for name in ("steps", "demos", "eval_episodes", "bootstrap_reps"):
+        if getattr(args, name) < 1:
+            raise _fail(f"--{name.replace('_', '-')} must be >= 1")
+    check_extras(args.backend)
+    check_tasks(args.tasks)
+    try:
+        check_algos(args.algos)
+    except (ValueError, ImportError) as exc:
+        raise _fail(str(exc)) from exc
+    eval_every = args.eval_every or max(1, args.steps // 10)
+    checkpoint_every = args.checkpoint_every or eval_every
+    if min(eval_every, checkpoint_every) < 1:
+        raise _fail("--eval-every and --checkpoint-every must be >= 1")
+    out = Path(args.out)
+    from sb3_c2f.benchmark.report import write_reports
+
+    def grid(demos: dict[str, Path], threads: int = 1) -> list[RunSpec]:
+        return [
+            RunSpec(
+                task,
+                algo,
+                seed,
+                args.steps,
+                eval_every,
+                args.eval_episodes,
+                checkpoint_every,
+                str(demos[task]),
+                str(out),
+                args.conf_dir,
+                threads,
+                args.device,
+            )  # fmt: skip
+            for task in args.tasks
+            for algo in args.algos
+            for seed in args.seeds
+        ]
+
+    if args.report_only:
+        paths = write_reports(out, None, reps=args.bootstrap_reps)
+        _print_summary(paths)
+        return 0
+    demos = {}
+    for task in args.tasks:
+        print(f"demos: {task} ({args.demos} scripted episodes) ...", flush=True)
+        demos[task] = demo_file(out, task, args.demos)
+    specs = grid(demos)
+    return run_grid(specs, args, out)
+
+
+def run_grid(specs: list[Any], args: argparse.Namespace, out: Path) -> int:
+    from sb3_c2f.benchmark.progress import GridProgress
+    from sb3_c2f.benchmark.report import write_reports
+    from sb3_c2f.benchmark.runner import check_compatible, run_local, run_ray, run_status
+
+    try:
+        for spec in specs:
+            check_compatible(spec)
+    except ValueError as exc:
+        raise _fail(str(exc)) from exc
+    todo = [s for s in specs if run_status(s) != "finished"]
+    cores = available_cores()
+    workers = max(1, args.workers or min(len(todo), cores))
+    threads = args.threads or max(1, cores // workers)
+    todo = [dataclasses.replace(s, threads=threads) for s in todo]
+    failed: list[str] = []
+    print(
+        f"{len(specs)} runs, {len(specs) - len(todo)} finished already, {len(todo)} to run "
+        f"({workers} workers x {threads} torch threads, {args.backend} backend), output in {out}",
+        flush=True,
+    )
+    with GridProgress(specs, live=False if args.no_progress else None) as progress:
+        for spec in specs:
+            if spec not in todo and run_status(spec) == "finished":
+                progress.status[spec.name] = "skipped (finished)"
+        for spec in todo:
+            progress.status[spec.name] = "submitted"
+
+        def on_done(spec: Any, result: dict[str, Any]) -> None:
+            if result.get("status") == "finished":
+                note = f"final success {100 * result['final_success']:.0f}%, {result['elapsed_seconds'] / 60:.1f} min"
+                progress.set_status(spec, "finished", note)
+            else:
+                failed.append(f"{spec.name}: {result.get('error')} (see {spec.run_dir / 'error.txt'})")
+                progress.set_status(spec, "failed", str(result.get("error")))
+            write_reports(out, specs, reps=args.bootstrap_reps)
+
+        if todo:
+            if args.backend == "ray":
+                run_ray(todo, workers, threads, args.ray_address, on_done, progress.refresh)
+            else:
+                run_local(todo, workers, threads, on_done, progress.refresh)
+    paths = write_reports(out, specs, reps=args.bootstrap_reps)
+    _print_summary(paths)
+    for line in failed:
+        print(f"FAILED {line}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+def _print_summary(paths: Any) -> None:
+    print()
+    print(paths.markdown.read_text())
+    print(f"table: {paths.markdown}")
+    print(f"csv: {paths.csv}")
+    for path in (paths.curves, paths.aggregate):
+        if path is not None:
+            print(f"figure: {path}")

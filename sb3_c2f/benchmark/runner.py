@@ -1,0 +1,543 @@
+"""One run of the grid (build or resume, learn, evaluate, checkpoint) and the backends that run many.
+
+A run lives in ``<out>/<algo>/<EnvName>_<seed + 1>/`` (rl-zoo3's layout; zoo run ids start at 1)::
+
+    run.json                 spec, status ("running", "finished", "failed") and timings
+    evaluations.npz          rl-zoo3's evaluation file (plus wall-clock keys)
+    0.monitor.csv            training episodes (resumed segments add resume<k>.0.monitor.csv)
+    <EnvName>.zip            the final model
+    <EnvName>/config.yml     the hyperparameters used; args.yml: the run's settings
+    progress.json            steps, latest success and speed, for the progress display
+    log.txt                  what the run printed; error.txt: the traceback of a failed run
+    checkpoint/latest.json   the last complete checkpoint (removed when the run finishes), pointing at
+    checkpoint/<steps>/      model.zip and replay_buffer.pkl (demo store included)
+
+Evaluations happen at the first rollout boundary at or after every ``eval_every`` env steps
+(after that step's update) and at the end. Checkpoints are taken right after an evaluation, at the
+first one at or after each multiple of ``checkpoint_every``, and hold the evaluation history up to
+that point. Each file is written atomically and ``latest.json`` is written last, so a kill at any
+moment leaves the previous checkpoint usable. A resumed run restarts from it, drops what was
+recorded after it (evaluations, monitor rows) and redoes those steps on the same schedule.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import time
+import traceback
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from contextlib import contextmanager, redirect_stderr, redirect_stdout
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from sb3_c2f.common.utils import atomic_write
+
+
+def env_dir_name(env_id: str) -> str:
+    """rl-zoo3's folder name of an env id (``C2F/MW-drawer-open-v3`` -> ``C2F-MW-drawer-open-v3``)."""
+    return env_id.replace("/", "-")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One cell of the grid.
+
+    :param task: env id
+    :param algo: algorithm name (see :data:`sb3_c2f.benchmark.algos.ALGOS`)
+    :param seed: run seed
+    :param steps: env-step budget
+    :param eval_every: env steps between evaluations
+    :param eval_episodes: episodes per evaluation
+    :param checkpoint_every: env steps between checkpoints (taken right after an evaluation)
+    :param demos_path: demo file (:func:`sb3_c2f.save_episodes`), the same for every algorithm and seed
+    :param out: output folder of the grid
+    :param conf_dir: folder of the ``<algo>.yml`` files (default: the packaged ``zoo_configs``)
+    :param threads: torch threads of the process running it
+    :param device: torch device
+    """
+
+    task: str
+    algo: str
+    seed: int
+    steps: int
+    eval_every: int
+    eval_episodes: int
+    checkpoint_every: int
+    demos_path: str
+    out: str
+    conf_dir: str | None = None
+    threads: int = 1
+    device: str = "auto"
+
+    @property
+    def name(self) -> str:
+        return f"{self.algo}/{env_dir_name(self.task)}_{self.seed + 1}"
+
+    @property
+    def run_dir(self) -> Path:
+        return Path(self.out) / self.algo / f"{env_dir_name(self.task)}_{self.seed + 1}"
+
+    def settings(self) -> dict[str, Any]:
+        """What must match for an existing run folder to be resumed or reused."""
+        return {
+            "task": self.task,
+            "algo": self.algo,
+            "seed": self.seed,
+            "steps": self.steps,
+            "eval_every": self.eval_every,
+            "eval_episodes": self.eval_episodes,
+            "demos": Path(self.demos_path).name,
+        }
+
+
+# --- small file helpers ------------------------------------------------------------------------
+
+
+def write_json(path: Path, data: Any) -> None:
+    write_bytes(path, json.dumps(data, indent=1).encode())
+
+
+def read_json(path: Path) -> Any:
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def run_status(spec: RunSpec) -> str | None:
+    """``"finished"``, ``"running"``, ``"failed"`` or ``None`` (never started)."""
+    info = read_json(spec.run_dir / "run.json")
+    return None if info is None else str(info.get("status"))
+
+
+def check_compatible(spec: RunSpec) -> None:
+    """Refuse to resume or skip a run folder made with other settings."""
+    info = read_json(spec.run_dir / "run.json")
+    if info is None:
+        return
+    old = info.get("settings", {})
+    diff = {k: (old.get(k), v) for k, v in spec.settings().items() if old.get(k) != v}
+    if diff:
+        changes = ", ".join(f"{k}: {a!r} there, {b!r} now" for k, (a, b) in diff.items())
+        raise ValueError(
+            f"{spec.run_dir} was made with other settings ({changes}). "
+            "Use another --out, or delete that folder to start the run again."
+        )
+
+
+@contextmanager
+def _run_lock(run_dir: Path) -> Iterator[None]:
+    """An exclusive lock on the run folder, so that two processes never train the same run."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    run_dir.mkdir(parents=True, exist_ok=True)
+    with open(run_dir / ".lock", "w") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError as exc:
+            raise RuntimeError(f"{run_dir} is being trained by another process (its .lock is held)") from exc
+        yield
+
+
+# --- one run -----------------------------------------------------------------------------------
+
+
+class _Run:
+    """State of a run while it learns: evaluation schedule, checkpoints, progress file."""
+
+    def __init__(self, spec: RunSpec) -> None:
+        from sb3_c2f.benchmark.evaluation import EvalHistory, Stopwatch
+
+        self.spec = spec
+        self.dir = spec.run_dir
+        self.ckpt_dir = self.dir / "checkpoint"
+        self.history = EvalHistory()
+        self.clock = Stopwatch()
+        self.monitor_rows: dict[str, int] = {}
+        self.monitors: list[Any] = []
+        self.segment = 0
+        self.last_ckpt = 0
+        self.resumed: list[dict[str, Any]] = []
+        self._last_progress = 0.0
+        self._segment_start = (0, time.perf_counter())
+        self.eval_env: Any = None
+
+    # schedule
+    def next_eval(self) -> int:
+        k = self.spec.eval_every
+        return min(self.spec.steps, (self.history.last_timesteps // k + 1) * k)
+
+    def at_boundary(self, model: Any, final: bool = False) -> None:
+        """Evaluate (and maybe checkpoint) when the schedule says so; called after a step's update."""
+        t = int(model.num_timesteps)
+        if t <= self.history.last_timesteps or (t < self.next_eval() and not final):
+            return
+        from sb3_c2f.benchmark.evaluation import EvalResult, evaluate_policy
+
+        self.clock.lap_train()
+        returns, lengths, successes = evaluate_policy(model, self.eval_env, self.spec.eval_episodes)
+        self.clock.lap_eval()
+        self.history.add(
+            EvalResult(
+                t,
+                returns,
+                lengths,
+                successes,
+                self.clock.train_seconds,
+                self.clock.eval_seconds,
+                self.clock.elapsed,
+            )
+        )
+        self.history.save_npz(self.dir / "evaluations.npz")
+        self.write_progress(t, force=True)
+        c = self.spec.checkpoint_every
+        if t < self.spec.steps and t // c > self.last_ckpt // c:
+            self.checkpoint(model)
+        self.clock.lap_other()
+
+    def checkpoint(self, model: Any) -> None:
+        from stable_baselines3.common.save_util import save_to_pkl
+
+        t = int(model.num_timesteps)
+        target = self.ckpt_dir / str(t)
+        atomic_write(target / "model.zip", "zip", lambda f: model.save(f))
+        atomic_write(target / "replay_buffer.pkl", "pkl", lambda f: save_to_pkl(f, model.replay_buffer, 0))
+        rows = dict(self.monitor_rows)
+        for monitor in self.monitors:
+            rows[Path(monitor.results_writer.file_handler.name).name] = len(monitor.get_episode_rewards())
+        state = {
+            "timesteps": t,
+            "dir": target.name,
+            "history": self.history.to_state(),
+            "clock": [self.clock.train_seconds, self.clock.eval_seconds, self.clock.other_seconds],
+            "monitor_rows": rows,
+            "segment": self.segment,
+            "resumed": self.resumed,
+            "n_demo_rows": _demo_rows(model),
+        }
+        write_json(self.ckpt_dir / "latest.json", state)
+        self.last_ckpt = t
+        for old in self.ckpt_dir.iterdir():
+            if old.is_dir() and old.name != target.name:
+                shutil.rmtree(old, ignore_errors=True)
+
+    def write_progress(self, t: int, status: str = "running", force: bool = False) -> None:
+        now = time.perf_counter()
+        if not force and now - self._last_progress < 1.0:
+            return
+        self._last_progress = now
+        t0, start = self._segment_start
+        last = self.history.points[-1] if self.history.points else None
+        write_json(
+            self.dir / "progress.json",
+            {
+                "status": status,
+                "timesteps": t,
+                "steps": self.spec.steps,
+                "success": None if last is None else last.success_rate,
+                "success_at": None if last is None else last.timesteps,
+                "steps_per_second": (t - t0) / max(now - start, 1e-9),
+                "elapsed_seconds": self.clock.elapsed,
+                "resumed": bool(self.resumed),
+                "pid": os.getpid(),
+            },
+        )
+
+    def start_segment(self, t: int) -> None:
+        self._segment_start = (t, time.perf_counter())
+
+
+def _monitor_path(run_dir: Path, segment: int, rank: int) -> str:
+    prefix = str(rank) if segment == 0 else f"resume{segment}.{rank}"
+    return str(run_dir / prefix)
+
+
+def _restore_monitor_files(run_dir: Path, rows: dict[str, int]) -> None:
+    """Keep the monitor rows recorded up to the checkpoint; drop those written after it."""
+    for path in run_dir.glob("*monitor.csv"):
+        if path.name not in rows:
+            path.unlink()
+            continue
+        lines = path.read_text().splitlines(keepends=True)
+        # Two header lines: the JSON one (t_start) and the CSV columns.
+        path.write_text("".join(lines[: 2 + rows[path.name]]))
+
+
+def run_one(spec: RunSpec) -> dict[str, Any]:
+    """Train, evaluate and checkpoint one run, resuming it from its last checkpoint if it has one.
+
+    :return: the final ``run.json`` content
+    """
+    import torch as th
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from sb3_c2f.benchmark import algos
+    from sb3_c2f.benchmark.evaluation import EvalHistory, Stopwatch
+    from sb3_c2f.common.demos import load_episodes
+
+    th.set_num_threads(spec.threads)
+    run_dir = spec.run_dir
+    check_compatible(spec)
+    if run_status(spec) == "finished":
+        return read_json(run_dir / "run.json")
+    with _run_lock(run_dir):
+        run = _Run(spec)
+        demos = load_episodes(spec.demos_path)
+        _register_envs()
+        hyperparams, factory, demos = algos.prepare(spec.algo, spec.task, demos, spec.conf_dir)
+        n_envs = int(hyperparams.get("n_envs", 1))
+        state = read_json(run.ckpt_dir / "latest.json")
+        if state is not None:
+            run.segment = int(state["segment"]) + 1
+            _restore_monitor_files(run_dir, state["monitor_rows"])
+            run.monitor_rows = dict(state["monitor_rows"])
+        else:
+            for path in run_dir.glob("*monitor.csv"):
+                path.unlink()
+            for name in ("evaluations.npz", "progress.json"):
+                (run_dir / name).unlink(missing_ok=True)
+
+        def monitored(rank: int) -> Callable[[], Any]:
+            def make() -> Any:
+                monitor = Monitor(factory(), _monitor_path(run_dir, run.segment, rank), info_keywords=("is_success",))
+                run.monitors.append(monitor)
+                return monitor
+
+            return make
+
+        env = DummyVecEnv([monitored(rank) for rank in range(n_envs)])
+        run.eval_env = factory()
+        if state is not None:
+            ckpt = run.ckpt_dir / state["dir"]
+            model = algos.load_model(spec.algo, ckpt / "model.zip", env, device=spec.device)
+            model.load_replay_buffer(ckpt / "replay_buffer.pkl")
+            # The envs restart from a reset: the episode in progress at the checkpoint is not continued.
+            getattr(model.replay_buffer, "end_episodes", lambda: None)()
+            # A new, deterministic random stream for this segment (the previous one is not restorable).
+            model.set_random_seed(spec.seed + 10_000 * run.segment)
+            run.history = EvalHistory.from_state(state["history"])
+            run.clock = Stopwatch(*state["clock"])
+            run.last_ckpt = int(state["timesteps"])
+            run.resumed = [
+                *state.get("resumed", []),
+                {"timesteps": int(state["timesteps"]), "n_demo_rows": _demo_rows(model)},
+            ]
+            if int(model.num_timesteps) != int(state["timesteps"]):
+                raise RuntimeError(f"Checkpoint {ckpt} holds a model at {model.num_timesteps} steps, expected {state}")
+            run.history.save_npz(run_dir / "evaluations.npz")
+        else:
+            model = algos.build_model(spec.algo, env, hyperparams, demos, spec.seed, spec.steps, device=spec.device)
+            _write_zoo_config(spec, hyperparams, factory)
+        write_json(
+            run_dir / "run.json",
+            {"status": "running", "settings": spec.settings(), "spec": asdict(spec), "resumed": run.resumed},
+        )
+
+        class BenchmarkCallback(BaseCallback):
+            def _on_step(self) -> bool:
+                run.write_progress(int(self.num_timesteps))
+                return True
+
+            def _on_rollout_start(self) -> None:
+                run.at_boundary(self.model)
+
+        run.clock.mark()
+        start_t = int(model.num_timesteps)
+        run.start_segment(start_t)
+        run.write_progress(start_t, force=True)
+        if start_t < spec.steps:
+            model.learn(
+                spec.steps - start_t,
+                callback=BenchmarkCallback(),
+                reset_num_timesteps=state is None,
+                log_interval=10**9,
+            )
+        run.at_boundary(model, final=True)
+        model_path = run_dir / f"{env_dir_name(spec.task)}.zip"
+        atomic_write(model_path, "zip", lambda f: model.save(f))
+        run.clock.lap_other()
+        last = run.history.points[-1]
+        result = {
+            "status": "finished",
+            "settings": spec.settings(),
+            "spec": asdict(spec),
+            "timesteps": int(model.num_timesteps),
+            "final_success": last.success_rate,
+            "train_seconds": run.clock.train_seconds,
+            "eval_seconds": run.clock.eval_seconds,
+            "other_seconds": run.clock.other_seconds,
+            "elapsed_seconds": run.clock.elapsed,
+            "n_demo_rows": _demo_rows(model),
+            "n_relabelled": int(getattr(model.replay_buffer, "n_relabelled", 0)),
+            "n_demo_episodes": len(demos),
+            "resumed": run.resumed,
+        }
+        write_json(run_dir / "run.json", result)
+        run.write_progress(int(model.num_timesteps), status="finished", force=True)
+        shutil.rmtree(run.ckpt_dir, ignore_errors=True)
+        env.close()
+        run.eval_env.close()
+        return result
+
+
+def _write_zoo_config(spec: RunSpec, hyperparams: dict[str, Any], factory: Any) -> None:
+    """``<EnvName>/config.yml`` and ``args.yml`` as rl-zoo3 writes them (``rl_zoo3 enjoy`` reads them)."""
+    config = {**hyperparams, "n_timesteps": spec.steps}
+    if factory.scaling is not None:
+        low, high = factory.scaling
+        # rl-zoo3 rebuilds the same action scaling from this when it loads the model.
+        config["env_wrapper"] = [
+            {"sb3_c2f.common.wrappers.DemoActionScaling": {"low": low.tolist(), "high": high.tolist()}}
+        ]
+    folder = spec.run_dir / env_dir_name(spec.task)
+    for name, data in (("config.yml", config), ("args.yml", asdict(spec))):
+        write_bytes(folder / name, yaml.safe_dump(dict(sorted(data.items())), sort_keys=False).encode())
+
+
+def write_bytes(path: Path, data: bytes) -> None:
+    def write(f: Any) -> None:
+        f.write(data)
+
+    atomic_write(path, path.suffix.lstrip("."), write)
+
+
+def _demo_rows(model: Any) -> int:
+    """Rows in the model's demo store (every algorithm of the benchmark has one)."""
+    return int(model.replay_buffer.n_demo_rows)
+
+
+def _register_envs() -> None:
+    import c2f_envs  # noqa: F401  (registers the C2F/* tasks)
+    import c2f_envs.toy  # noqa: F401
+
+
+def execute(spec: RunSpec) -> dict[str, Any]:
+    """:func:`run_one` with its output in ``log.txt`` of the run folder (it would garble the progress
+    display) and a failure recorded there instead of raised."""
+    try:
+        spec.run_dir.mkdir(parents=True, exist_ok=True)
+        with open(spec.run_dir / "log.txt", "a") as log, redirect_stdout(log), redirect_stderr(log):
+            return run_one(spec)
+    except Exception as exc:
+        spec.run_dir.mkdir(parents=True, exist_ok=True)
+        text = traceback.format_exc()
+        (spec.run_dir / "error.txt").write_text(text)
+        info = read_json(spec.run_dir / "run.json") or {"settings": spec.settings(), "spec": asdict(spec)}
+        write_json(spec.run_dir / "run.json", {**info, "status": "failed", "error": f"{type(exc).__name__}: {exc}"})
+        return {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "traceback": text}
+
+
+# --- backends ----------------------------------------------------------------------------------
+
+
+def _init_worker(threads: int, parent: int) -> None:
+    """Pool worker set-up: its thread budget, and death with the parent (a ``kill -9`` of the command
+    must not leave workers training, or the resumed command would find the runs locked)."""
+    os.environ["OMP_NUM_THREADS"] = str(threads)
+    os.environ["MKL_NUM_THREADS"] = str(threads)
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # pragma: no cover - not Linux
+        pass
+    if os.getppid() != parent:  # the parent died before prctl
+        os._exit(1)
+
+
+OnDone = Callable[[RunSpec, dict[str, Any]], None]
+
+
+def run_local(
+    specs: Sequence[RunSpec], workers: int, threads: int, on_done: OnDone, on_tick: Callable[[], None]
+) -> None:
+    """Run ``specs`` on a local process pool of ``workers`` processes with ``threads`` torch threads each.
+
+    :param on_done: called in this process with each run's result as it finishes
+    :param on_tick: called about once a second (progress display)
+    """
+    import multiprocessing as mp
+
+    # spawn: a fresh interpreter per worker (forking a process that has used torch threads is unsafe).
+    with ProcessPoolExecutor(
+        workers, mp_context=mp.get_context("spawn"), initializer=_init_worker, initargs=(threads, os.getpid())
+    ) as pool:
+        futures: dict[Future, RunSpec] = {pool.submit(execute, spec): spec for spec in specs}
+        pending = set(futures)
+        try:
+            while pending:
+                done, pending = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
+                for future in done:
+                    try:
+                        result = future.result()
+                    except Exception as exc:  # the worker died (out of memory, killed)
+                        result = {"status": "failed", "error": f"{type(exc).__name__}: {exc}"}
+                    on_done(futures[future], result)
+                on_tick()
+        except BaseException:
+            for future in pending:
+                future.cancel()
+            raise
+
+
+def run_ray(
+    specs: Sequence[RunSpec],
+    workers: int,
+    threads: int,
+    address: str | None,
+    on_done: OnDone,
+    on_tick: Callable[[], None],
+) -> None:
+    """Run ``specs`` as Ray tasks, at most ``workers`` at a time, each reserving ``threads`` CPUs.
+
+    ``address`` is that of an existing cluster (``ray start --head`` prints it; ``"auto"`` finds a
+    local one); ``None`` starts a local instance. On a cluster, ``--out`` must be on a filesystem
+    that every node sees (the runs read and write their folders there).
+    """
+    try:
+        import ray
+    except ImportError as exc:
+        raise ImportError("--backend ray needs Ray: pip install 'sb3-c2f[distributed]'") from exc
+    started = not ray.is_initialized()
+    if started:
+        if address is None:
+            ray.init(num_cpus=max(os.cpu_count() or 1, threads), include_dashboard=False, log_to_driver=False)
+        else:
+            ray.init(address=address, log_to_driver=False)
+    remote = ray.remote(num_cpus=threads)(_ray_execute)
+    queue = list(specs)
+    running: dict[Any, RunSpec] = {}
+    try:
+        while queue or running:
+            while queue and len(running) < workers:
+                spec = queue.pop(0)
+                running[remote.remote(spec)] = spec
+            done, _ = ray.wait(list(running), num_returns=1, timeout=1.0)
+            for ref in done:
+                spec = running.pop(ref)
+                try:
+                    result = ray.get(ref)
+                except Exception as exc:  # the worker or its node died
+                    result = {"status": "failed", "error": f"{type(exc).__name__}: {exc}"}
+                on_done(spec, result)
+            on_tick()
+    finally:
+        for ref in running:
+            ray.cancel(ref, force=True)
+        if started:
+            ray.shutdown()
+
+
+def _ray_execute(spec: RunSpec) -> dict[str, Any]:
+    os.environ["OMP_NUM_THREADS"] = str(spec.threads)
+    return execute(spec)

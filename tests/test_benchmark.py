@@ -1,0 +1,289 @@
+"""The head-to-head benchmark runner: grid, reports, resume after SIGKILL, Ray backend, statistics, configs."""
+
+from __future__ import annotations
+
+import inspect
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+import yaml
+from gymnasium import spaces
+
+import c2f_envs
+import c2f_envs.toy  # noqa: F401
+from sb3_c2f.benchmark import algos, cli, report
+from sb3_c2f.benchmark.evaluation import load_evaluations
+from sb3_c2f.benchmark.runner import RunSpec
+from sb3_c2f.common.buffers import DemoReplayBuffer
+from sb3_c2f.zoo import config_dir, scaled_config
+
+ROOT = Path(__file__).resolve().parent.parent
+TASK = "C2F/FineReach-v0"
+TINY = {
+    "cqn": {"learning_starts": 0, "batch_size": 8, "demo_batch_size": 8, "policy_kwargs": "dict(net_arch=[16, 16])"},
+    "sac": {"learning_starts": 0, "batch_size": 8, "policy_kwargs": "dict(net_arch=[16, 16])"},
+    "td3": {"learning_starts": 0, "batch_size": 8, "noise_type": "normal", "policy_kwargs": "dict(net_arch=[16])"},
+    "tqc": {"learning_starts": 0, "batch_size": 8, "policy_kwargs": "dict(net_arch=[16], n_quantiles=5)"},
+    "crossq": {"learning_starts": 0, "batch_size": 8, "policy_kwargs": "dict(net_arch=dict(pi=[16], qf=[16]))"},
+}
+
+
+@pytest.fixture
+def tiny_conf(tmp_path: Path) -> Path:
+    conf = tmp_path / "conf"
+    conf.mkdir()
+    for algo, entry in TINY.items():
+        (conf / f"{algo}.yml").write_text(yaml.safe_dump({TASK: {"policy": "MlpPolicy", **entry}}))
+    return conf
+
+
+def _args(out: Path, conf: Path, algos_: list[str], steps: int, **extra: str) -> list[str]:
+    args = [
+        "--tasks", TASK, "--algos", *algos_, "--seeds", "0", "--steps", str(steps), "--demos", "2",
+        "--eval-every", "100", "--eval-episodes", "3", "--out", str(out), "--conf-dir", str(conf),
+        "--threads", "1", "--no-progress", "--bootstrap-reps", "200",
+    ]  # fmt: skip
+    for key, value in extra.items():
+        args += [f"--{key.replace('_', '-')}", value]
+    return args
+
+
+def _env() -> dict[str, str]:
+    return {**os.environ, "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
+
+
+def test_tiny_grid_writes_reports_then_skips_finished_runs(tmp_path, tiny_conf, capsys):
+    out = tmp_path / "bench"
+    assert cli.main(_args(out, tiny_conf, ["cqn", "sac"], 200, workers="2")) == 0
+    for name in ("results.csv", "results.md", "learning_curves.png", "aggregate.png"):
+        assert (out / name).exists(), name
+    assert (out / "learning_curves.png").read_bytes()[:4] == b"\x89PNG"
+    rows = (out / "results.csv").read_text().splitlines()
+    assert len(rows) == 1 + 2 * 2  # header, 2 runs x 2 evaluations
+    text = (out / "results.md").read_text()
+    assert "| C2F/FineReach-v0 | cqn | 1/1 |" in text and "| sac |" in text and "IQM" in text
+    for algo in ("cqn", "sac"):
+        run_dir = out / algo / "C2F-FineReach-v0_1"
+        ev = load_evaluations(run_dir / "evaluations.npz")
+        assert ev["timesteps"].tolist() == [100, 200]
+        assert ev["results"].shape == ev["successes"].shape == ev["ep_lengths"].shape == (2, 3)
+        assert (run_dir / "C2F-FineReach-v0.zip").exists()
+        assert (run_dir / "C2F-FineReach-v0" / "config.yml").exists()
+        assert not (run_dir / "checkpoint").exists()
+        info = json.loads((run_dir / "run.json").read_text())
+        assert info["status"] == "finished" and info["n_demo_rows"] > 0
+        # plot_train reads the monitor files with SB3's loader.
+        from stable_baselines3.common.monitor import load_results
+
+        assert load_results(str(run_dir))["l"].sum() <= 200
+    first = (out / "sac" / "C2F-FineReach-v0_1" / "run.json").stat().st_mtime_ns
+    capsys.readouterr()
+    assert cli.main(_args(out, tiny_conf, ["cqn", "sac"], 200)) == 0
+    assert "2 finished already, 0 to run" in capsys.readouterr().out
+    assert (out / "sac" / "C2F-FineReach-v0_1" / "run.json").stat().st_mtime_ns == first
+    # rl-zoo3's all_plots reads the layout (results and successes of evaluations.npz).
+    cmd = [sys.executable, "-m", "rl_zoo3.cli", "all_plots", "-a", "cqn", "sac", "-e", "C2F-FineReach-v0",
+           "-f", str(out), "--no-display", "-k", "successes", "-o", str(tmp_path / "plots")]  # fmt: skip
+    result = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=_env())
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "C2F-FineReach-v0" in result.stdout and "CQN" in result.stdout and "SAC" in result.stdout
+
+
+def test_changed_settings_are_refused(tmp_path, tiny_conf):
+    out = tmp_path / "bench"
+    spec = RunSpec(TASK, "sac", 0, 100, 100, 3, 100, str(out / "demos" / "C2F-FineReach-v0_2.npz"), str(out))
+    spec.run_dir.mkdir(parents=True)
+    (spec.run_dir / "run.json").write_text(json.dumps({"status": "finished", "settings": spec.settings()}))
+    with pytest.raises(SystemExit, match="other settings.*steps: 100 there, 200 now"):
+        cli.main(_args(out, tiny_conf, ["sac"], 200))
+
+
+def test_resume_after_sigkill_keeps_the_eval_schedule_and_demo_store(tmp_path, tiny_conf):
+    out = tmp_path / "bench"
+    steps = 1000
+    cmd = [sys.executable, "-m", "sb3_c2f.benchmark", *_args(out, tiny_conf, ["sac"], steps, checkpoint_every="200")]
+    run_dir = out / "sac" / "C2F-FineReach-v0_1"
+    latest = run_dir / "checkpoint" / "latest.json"
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=_env())
+    deadline = time.time() + 240
+    state = None
+    while time.time() < deadline and proc.poll() is None:
+        try:
+            state = json.loads(latest.read_text())
+        except (FileNotFoundError, json.JSONDecodeError):
+            state = None
+        if state is not None and state["timesteps"] >= 200:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, "the run finished before it could be killed: " + proc.stderr.read().decode()[-2000:]
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    # The pool worker dies with the command (PR_SET_PDEATHSIG), so nothing trains the run any more.
+    worker = json.loads((run_dir / "progress.json").read_text())["pid"]
+    for _ in range(100):
+        try:
+            os.kill(worker, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        pytest.fail("the worker outlived the killed command")
+    state = json.loads(latest.read_text())
+    killed_at = load_evaluations(run_dir / "evaluations.npz")["timesteps"].tolist()
+    assert killed_at[: len(state["history"])] == [h["timesteps"] for h in state["history"]]
+
+    result = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=_env())
+    assert result.returncode == 0, result.stderr[-3000:]
+    ev = load_evaluations(run_dir / "evaluations.npz")
+    assert ev["timesteps"].tolist() == list(range(100, steps + 1, 100))  # none missing, none repeated
+    kept = len(state["history"])
+    np.testing.assert_array_equal(ev["results"][:kept], [h["returns"] for h in state["history"]])
+    info = json.loads((run_dir / "run.json").read_text())
+    assert info["status"] == "finished"
+    assert [r["timesteps"] for r in info["resumed"]] == [state["timesteps"]]
+    # The demo store came back as it was checkpointed (never overwritten, never emptied).
+    assert info["resumed"][0]["n_demo_rows"] == state["n_demo_rows"] >= 2
+    from stable_baselines3.common.monitor import load_results
+
+    monitor = load_results(str(run_dir))
+    assert monitor["l"].sum() <= steps
+
+
+@pytest.mark.slow
+def test_ray_backend_writes_the_same_files(tmp_path, tiny_conf):
+    pytest.importorskip("ray")
+    trees = []
+    for backend in ("local", "ray"):
+        out = tmp_path / backend
+        assert cli.main(_args(out, tiny_conf, ["cqn", "sac"], 100, workers="2", backend=backend)) == 0
+        trees.append(sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file()))
+        header = (out / "results.csv").read_text().splitlines()[0]
+    assert trees[0] == trees[1]
+    assert "success_rate" in header
+
+
+def test_aggregate_iqm_matches_hand_computed_values():
+    # 4 seeds x 2 tasks: the IQM drops the lowest and highest quarter (2 of 8 values each side).
+    table = np.array([[0.0, 0.2], [0.4, 1.0], [0.6, 0.8], [0.1, 0.9]])
+    ordered = np.sort(table.ravel())  # 0, .1, .2, .4, .6, .8, .9, 1
+    iqm = ordered[2:6].mean()  # (.2 + .4 + .6 + .8) / 4 = 0.5
+    assert iqm == pytest.approx(0.5)
+    stats = report.aggregate_scores({"cqn": table, "sac": np.zeros((4, 2))}, reps=500)
+    point, low, high = stats["cqn"]["iqm"]
+    assert point == pytest.approx(0.5)
+    assert low <= point <= high and 0.0 <= low and high <= 1.0
+    assert stats["cqn"]["mean"][0] == pytest.approx(table.mean())
+    assert stats["sac"]["iqm"] == (0.0, 0.0, 0.0)
+    mean, low, high = report.mean_ci([0.2, 0.4, 0.6])
+    assert mean == pytest.approx(0.4) and low == pytest.approx(0.4 - 4.302653 * 0.2 / 3**0.5, rel=1e-5)
+
+
+def _run_data(seed: int, success: list[float], task: str = TASK) -> report.RunData:
+    n = len(success)
+    t = np.arange(1, n + 1) * 100
+    z = np.zeros(n)
+    return report.RunData(
+        task, "cqn", seed, int(t[-1]), True, t, np.array(success), z, z, z, t / 10, t / 5, 3, Path(".")
+    )
+
+
+def test_steps_to_80_percent_uses_the_mean_over_seeds():
+    runs = [_run_data(0, [0.0, 0.8, 1.0]), _run_data(1, [0.0, 0.6, 0.8])]
+    assert report.steps_to_threshold(runs) == 300
+    assert report.steps_to_threshold([_run_data(0, [0.0, 0.5])]) is None
+    rows = report.per_task_rows(runs)
+    assert rows[0]["to80"] == 300 and rows[0]["train_per_1k"] == pytest.approx(100.0)
+
+
+def test_bad_input_gives_clear_errors(tmp_path):
+    with pytest.raises(SystemExit, match="Unknown algorithm.*choose from cqn, arsq, sac, td3, tqc, crossq"):
+        cli.main(["--algos", "ppo", "--out", str(tmp_path)])
+    with pytest.raises(SystemExit, match="unknown task.*C2F/FineReach-v0"):
+        cli.main(["--tasks", "Pendulum-v1", "--out", str(tmp_path)])
+
+
+@pytest.mark.parametrize("algo", list(algos.ALGOS))
+def test_every_task_has_a_valid_config_entry(algo):
+    table = yaml.safe_load((config_dir() / f"{algo}.yml").read_text())
+    obs_space = spaces.Box(-1, 1, (47,), np.float32)
+    act_space = spaces.Box(-1, 1, (8,), np.float32)
+    for env_id in [*c2f_envs.list_tasks(), TASK]:  # every suite
+        assert env_id in table, f"zoo_configs/{algo}.yml lacks {env_id}"
+        kwargs = algos.model_kwargs(algo, table[env_id], act_space, obs_space, budget=1000)
+        assert kwargs["buffer_size"] <= 1001
+        if not algos.ALGOS[algo].takes_demos:
+            assert issubclass(kwargs["replay_buffer_class"], DemoReplayBuffer)
+            assert kwargs["replay_buffer_kwargs"]["demo_batch_size"] * 2 == kwargs["batch_size"]  # 50/50
+
+
+def test_zoo_configs_are_package_data():
+    # A non-editable install finds them through the package sb3_c2f.zoo_configs (setup.py maps the folder).
+    assert (ROOT / "setup.py").read_text().count('"sb3_c2f.zoo_configs": "zoo_configs"') == 1
+    assert (ROOT / "zoo_configs" / "__init__.py").exists()
+    assert (config_dir() / "sac.yml").exists()
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3", "tqc", "crossq"])
+def test_baselines_train_on_demo_buffer_batches(algo, tmp_path):
+    cls = algos.ALGOS[algo].load()
+    # SB3 2.9 baselines bootstrap with replay_data.discounts (n-step returns) when the buffer gives them.
+    assert "replay_data.discounts" in inspect.getsource(cls.train)
+    demos = c2f_envs.fine_reach_demos(2, seed=0)
+    env = gym.make(TASK)
+    model = algos.build_model(algo, env, {"policy": "MlpPolicy", **TINY[algo]}, demos, seed=0, budget=40)
+    assert isinstance(model.replay_buffer, DemoReplayBuffer)
+    assert model.replay_buffer.n_demo_rows == algos.demo_rows(demos)
+    # batch_size rows in all (TQC and CrossQ assume it), half of them demos.
+    batch = model.replay_buffer.sample(8)
+    assert len(batch.rewards) == 8 and batch.is_demo.sum() >= 4 and batch.discounts is not None
+    # Demo actions went in scaled to [-1, 1] as the policy stores its own.
+    model.learn(40)
+    assert model._n_updates > 0 and model.replay_buffer.n_demo_rows >= algos.demo_rows(demos)
+    # Checkpoint round trip as the runner does it: the demo store comes back, training goes on.
+    model.save(tmp_path / "model.zip")
+    model.save_replay_buffer(tmp_path / "buffer.pkl")
+    loaded = algos.load_model(algo, tmp_path / "model.zip", gym.make(TASK), device="cpu")
+    loaded.load_replay_buffer(tmp_path / "buffer.pkl")
+    assert type(loaded.replay_buffer) is algos.BaselineDemoReplayBuffer
+    assert loaded.replay_buffer.n_demo_rows == model.replay_buffer.n_demo_rows
+    loaded.learn(10, reset_num_timesteps=False)
+    assert loaded.num_timesteps == 50
+
+
+def test_demo_action_scaling_key_wraps_env_and_scales_demos(tmp_path):
+    demos = [{**ep, "actions": 0.3 * ep["actions"]} for ep in c2f_envs.fine_reach_demos(3, seed=0)]
+    conf = tmp_path / "cqn.yml"
+    conf.write_text(yaml.safe_dump({TASK: {"policy": "MlpPolicy", "demo_action_scaling": True}}))
+    hyperparams, factory, scaled = algos.prepare("cqn", TASK, demos, tmp_path)
+    assert factory.scaling is not None
+    low, high = factory.scaling
+    assert high[0] - low[0] < 1.0 and (low[-1], high[-1]) == (-1.0, 1.0)  # gripper-like last dim kept
+    env = factory()
+    assert env.action_space == spaces.Box(-1.0, 1.0, (2,), np.float32)
+    assert all(np.abs(ep["actions"]).max() <= 1.0 for ep in scaled)
+    assert "demo_action_scaling" not in algos.model_kwargs(
+        "cqn", hyperparams, env.action_space, env.observation_space, 10
+    )
+    # The zoo wrapper honours the same key through an env_wrapper entry.
+    path, zoo_demos = scaled_config(conf, TASK, demos, tmp_path / "zoo")
+    entry = yaml.safe_load(path.read_text())[TASK]
+    assert "demo_action_scaling" not in entry
+    assert list(entry["env_wrapper"][0]) == ["sb3_c2f.common.wrappers.DemoActionScaling"]
+    np.testing.assert_allclose(zoo_demos[0]["actions"], scaled[0]["actions"])
+    with pytest.raises(SystemExit, match="needs demonstrations"):
+        scaled_config(conf, TASK, [], tmp_path / "zoo")
+
+
+def test_run_spec_paths_follow_the_zoo_layout(tmp_path):
+    spec = RunSpec("C2F/MW-drawer-open-v3", "cqn", 0, 100, 50, 25, 50, "demos.npz", str(tmp_path))
+    assert spec.run_dir == tmp_path / "cqn" / "C2F-MW-drawer-open-v3_1"
+    assert th.get_num_threads() == 1  # conftest: tests run single-threaded
