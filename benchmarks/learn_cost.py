@@ -7,6 +7,13 @@ per-step cost of the last chunk is at most ``--max-growth`` (1.2) times that of 
 after warm-up. The per-step cost is then compared with its parts measured in isolation on the
 final model: one update (``train``), one stochastic ``predict`` and one env step.
 
+Costs are CPU time of this process (``time.process_time``, one torch thread by default), so that
+other jobs on a shared machine do not show up as growth; wall-clock is recorded as well. CPU time
+still moves with the load on a machine whose cores are hyperthreads, so a fixed reference workload is
+timed next to every chunk and the pass is judged on chunk / reference (``--raw``: on raw CPU ms). A last
+check times the final model's update with the CPU's flush-to-zero mode on and off
+(``torch.set_flush_denormal``): a ratio well above 1 means subnormal floats, the cause of issue 15.
+
 ``--plain-logsumexp`` adds an ARSQ run with ``torch.logsumexp`` in place of the floored one
 (the code before the fix), to show the mechanism: subnormal floats in the backward pass.
 
@@ -48,47 +55,99 @@ def settings(batch: int, width: int, seed: int) -> dict[str, Any]:
     }
 
 
+def cpu_ms(fn: Any, n: int) -> float:
+    """CPU ms per call of ``fn`` over ``n`` calls."""
+    start = time.process_time()
+    for _ in range(n):
+        fn()
+    return (time.process_time() - start) / n * 1000
+
+
+class Reference:
+    """A fixed workload (an MLP update of the same width on a fixed batch) timed next to every chunk.
+
+    Its cost does not depend on the model, so its changes over a run are the machine's (on a 2-core
+    machine, often two hyperthreads of one core, a job on the other core slows this one by 10-30% in
+    CPU time too). Chunk costs divided by it show growth that is the model's own.
+    """
+
+    def __init__(self, width: int, batch: int, n: int = 100) -> None:
+        gen = th.Generator().manual_seed(0)
+        self.net = th.nn.Sequential(
+            th.nn.Linear(width, width), th.nn.ReLU(), th.nn.Linear(width, width), th.nn.ReLU(), th.nn.Linear(width, 1)
+        )
+        self.x = th.randn(2 * batch, width, generator=gen)
+        self.opt = th.optim.SGD(self.net.parameters(), lr=0.0)  # lr 0: the weights, and so the cost, never change
+        self.n = n
+
+    def step(self) -> None:
+        self.opt.zero_grad()
+        self.net(self.x).square().mean().backward()
+        self.opt.step()
+
+    def ms(self) -> float:
+        """CPU ms of one reference update."""
+        return cpu_ms(self.step, self.n)
+
+
 def time_parts(model: Any, env_id: str, batch: int, n: int) -> dict[str, float]:
-    """ms of one update, one stochastic predict and one env step, each alone."""
-    start = time.perf_counter()
-    model.train(gradient_steps=n, batch_size=batch)
-    update = (time.perf_counter() - start) / n * 1000
+    """CPU ms of one update, one stochastic predict and one env step, each alone, and the update
+    with flush-to-zero on (subnormal floats become zeros: no slow path)."""
+    update = cpu_ms(lambda: model.train(gradient_steps=1, batch_size=batch), n)
+    th.set_flush_denormal(True)
+    update_ftz = cpu_ms(lambda: model.train(gradient_steps=1, batch_size=batch), n)
+    th.set_flush_denormal(False)
     env = gym.make(env_id)
     obs, _ = env.reset(seed=123)
-    start = time.perf_counter()
-    for _ in range(5 * n):
-        model.predict(obs, deterministic=False)
-    predict = (time.perf_counter() - start) / (5 * n) * 1000
-    start = time.perf_counter()
-    for _ in range(5 * n):
-        obs, _, term, trunc, _ = env.step(env.action_space.sample())
+    predict = cpu_ms(lambda: model.predict(obs, deterministic=False), 5 * n)
+    state = {"obs": obs}
+
+    def step() -> None:
+        state["obs"], _, term, trunc, _ = env.step(env.action_space.sample())
         if term or trunc:
-            obs, _ = env.reset()
-    step = (time.perf_counter() - start) / (5 * n) * 1000
+            state["obs"], _ = env.reset()
+
+    env_step = cpu_ms(step, 5 * n)
     env.close()
-    return {"update_ms": update, "predict_ms": predict, "env_step_ms": step}
+    return {
+        "update_ms": update,
+        "predict_ms": predict,
+        "env_step_ms": env_step,
+        "update_ftz_ms": update_ftz,
+        "subnormal_slowdown": update / update_ftz,
+    }
 
 
 def run(name: str, algo: str, env_id: str, demos: list, args: argparse.Namespace) -> dict[str, Any]:
     model = ALGOS[algo]("MlpPolicy", env_id, demonstrations=demos, **settings(args.batch, args.width, args.seed))
-    start = time.perf_counter()
-    model.learn(args.warmup, reset_num_timesteps=False)
-    warmup_ms = (time.perf_counter() - start) / args.warmup * 1000
-    chunk_ms = []
+    reference = Reference(args.width, args.batch)
+    warmup_ms = cpu_ms(lambda: model.learn(args.warmup, reset_num_timesteps=False), 1) / args.warmup
+    chunk_ms, wall_ms, ref_ms = [], [], []
     for i in range(args.chunks):
+        before = reference.ms()
         start = time.perf_counter()
-        model.learn(args.chunk, reset_num_timesteps=False)
-        chunk_ms.append((time.perf_counter() - start) / args.chunk * 1000)
-        print(f"{name}: chunk {i + 1}/{args.chunks}: {chunk_ms[-1]:.1f} ms/step", flush=True)
+        chunk_ms.append(cpu_ms(lambda: model.learn(args.chunk, reset_num_timesteps=False), 1) / args.chunk)
+        wall_ms.append((time.perf_counter() - start) / args.chunk * 1000)
+        ref_ms.append((before + reference.ms()) / 2)
+        print(
+            f"{name}: chunk {i + 1}/{args.chunks}: {chunk_ms[-1]:.1f} CPU ms/step ({wall_ms[-1]:.1f} wall), "
+            f"reference {ref_ms[-1]:.2f} ms"
+        )
     parts = time_parts(model, env_id, args.batch, args.parts_n)
-    parts_sum = sum(parts.values())
+    parts_sum = parts["update_ms"] + parts["predict_ms"] + parts["env_step_ms"]
     growth = chunk_ms[-1] / chunk_ms[0]
+    relative = [c / r for c, r in zip(chunk_ms, ref_ms, strict=True)]
+    relative_growth = relative[-1] / relative[0]
     return {
         "algo": algo,
         "warmup_ms_per_step": warmup_ms,
         "chunk_ms_per_step": chunk_ms,
+        "chunk_wall_ms_per_step": wall_ms,
+        "reference_ms": ref_ms,
+        "chunk_over_reference": relative,
         "growth_last_over_first": growth,
-        "passes": growth <= args.max_growth,
+        "growth_over_reference": relative_growth,
+        "passes": (growth if args.raw else relative_growth) <= args.max_growth,
         **parts,
         "parts_sum_ms": parts_sum,
         "last_chunk_over_parts": chunk_ms[-1] / parts_sum,
@@ -108,18 +167,27 @@ def markdown(results: dict[str, Any]) -> str:
         f"seed {a['seed']}), torch threads {results['torch_threads']}, load average "
         f"{results['loadavg_start'][0]:.2f} at the start. A {a['warmup']}-step warm-up, then {a['chunks']} chunks of "
         f"{a['chunk']} steps, each one `learn(chunk, reset_num_timesteps=False)`; parts timed alone on the final "
-        "model (update: `train`, predict: stochastic, one observation; env step: random actions).",
+        "model (update: `train`, predict: stochastic, one observation; env step: random actions). All costs are "
+        "CPU ms of the process (one torch thread), so other jobs on the machine do not show as growth; "
+        "FTZ: the final update with `torch.set_flush_denormal(True)` (subnormal floats flushed to zero). "
+        "Reference: a fixed MLP update of the same width timed before and after every chunk; its cost changes "
+        "only with the machine's load (a job on the other hyperthread slows this one's CPU time too), so "
+        "chunk / reference shows the growth that is the model's own. "
+        + ("Pass: raw CPU growth." if a.get("raw") else "Pass: growth relative to the reference."),
         "",
-        "| run | ms/step per chunk | last / first | passes (<= "
-        f"{a['max_growth']}x) | update ms | predict ms | env step ms | sum of parts | last chunk / parts |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| run | CPU ms/step per chunk | reference ms per chunk | last / first (raw) | last / first (over "
+        f"reference) | passes (<= {a['max_growth']}x) | update ms | predict ms | env step ms | sum of parts "
+        "| last chunk / parts | update / update with FTZ |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in results["runs"].items():
         chunks = ", ".join(f"{x:.0f}" for x in r["chunk_ms_per_step"])
+        refs = ", ".join(f"{x:.2f}" for x in r["reference_ms"])
         lines.append(
-            f"| {name} | {chunks} | {r['growth_last_over_first']:.2f}x | {'yes' if r['passes'] else 'NO'} | "
+            f"| {name} | {chunks} | {refs} | {r['growth_last_over_first']:.2f}x | {r['growth_over_reference']:.2f}x | "
+            f"{'yes' if r['passes'] else 'NO'} | "
             f"{r['update_ms']:.1f} | {r['predict_ms']:.2f} | {r['env_step_ms']:.2f} | {r['parts_sum_ms']:.1f} | "
-            f"{r['last_chunk_over_parts']:.2f}x |"
+            f"{r['last_chunk_over_parts']:.2f}x | {r['subnormal_slowdown']:.2f}x |"
         )
     return "\n".join(lines) + "\n"
 
@@ -137,6 +205,9 @@ def main() -> None:
     parser.add_argument("--chunks", type=int, default=5)
     parser.add_argument("--parts-n", type=int, default=20, help="updates timed alone (5x as many predicts/steps)")
     parser.add_argument("--max-growth", type=float, default=1.2)
+    parser.add_argument(
+        "--raw", action="store_true", help="judge growth on raw CPU ms (default: relative to the reference workload)"
+    )
     parser.add_argument("--plain-logsumexp", action="store_true", help="also run ARSQ as before the fix")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (1: leaves the other core alone)")
     parser.add_argument("--out", default=str(RESULTS / "learn_cost"))

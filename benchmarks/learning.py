@@ -14,6 +14,8 @@ Usage::
     python benchmarks/learning.py --task pendulum --seeds 0 1
     python benchmarks/learning.py --task pendulum-random --seeds 0 1   # random-policy reference
     python benchmarks/learning.py --task metaworld --seeds 0 1 --tag after
+    python benchmarks/learning.py --task metaworld --seeds 0 1 --envs C2F/MW-button-press-v3 \
+        --cqn-kwargs '{"n_steps": 3}' --tag after_nstep3
 
 Results go to ``benchmarks/results/learning_<task>.json``.
 """
@@ -99,7 +101,8 @@ def run_finereach(seed: int, levels: int, bins: int, args: argparse.Namespace) -
 def run_metaworld(env_id: str, seed: int, args: argparse.Namespace) -> dict[str, Any]:
     import c2f_envs
 
-    model = demo_cqn(env_id, c2f_envs.generate_demos(env_id, args.demos, seed=1000 * (seed + 1)), seed)
+    demos = c2f_envs.generate_demos(env_id, args.demos, seed=1000 * (seed + 1))
+    model = demo_cqn(env_id, demos, seed, **json.loads(args.cqn_kwargs))
     start = time.perf_counter()
     curve = success_curve(model, env_id, seed, args)
     return {
@@ -153,6 +156,7 @@ def main() -> None:
     parser.add_argument("--task", choices=["finereach", "pendulum", "pendulum-random", "metaworld"], required=True)
     parser.add_argument("--envs", nargs="+", default=["C2F/MW-drawer-open-v3", "C2F/MW-button-press-v3"])
     parser.add_argument("--tag", default="", help="suffix of the results file, e.g. before / after")
+    parser.add_argument("--cqn-kwargs", default="{}", help="metaworld: extra CQN arguments as a JSON object")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--timesteps", type=int, default=None)
     parser.add_argument("--pretrain-steps", type=int, default=3000)

@@ -7,6 +7,7 @@ stays cheap.
 from __future__ import annotations
 
 import atexit
+import math
 import os
 import sys
 import weakref
@@ -28,6 +29,22 @@ ARM_JOINTS = tuple(f"right_j{i}" for i in range(7))
 PROPRIO_KEY = "proprio"
 PROPRIO_DIM = len(ARM_JOINTS) + 1
 MW_OBS_DIM = 39
+#: MuJoCo warnings that mean the simulation went unstable. MuJoCo answers the first three by silently
+#: resetting the state to the model's defaults (the arm would teleport), so their counters are the only trace.
+SIM_FAULT_WARNINGS = (
+    "mjWARN_BADQPOS",
+    "mjWARN_BADQVEL",
+    "mjWARN_BADQACC",
+    "mjWARN_BADCTRL",
+    "mjWARN_CNSTRFULL",
+    "mjWARN_CONTACTFULL",
+)
+#: Largest constraint force (contacts, joint limits, welds; N or N m) of a sane step. Random actions stay
+#: below ~1.3e3 in both suites (MuJoCo's soft contacts keep even a 5 cm interpenetration below 30 N).
+MAX_CONSTRAINT_FORCE = 1e6
+#: Largest joint speed (m/s or rad/s) of a sane step; random actions stay below ~6. A faster body has been
+#: flung by an instability (at 1e4 m/s an object tunnels through the table without any MuJoCo warning).
+MAX_SPEED = 1e3
 
 
 #: Envs holding an OpenGL renderer: closed at exit, before MuJoCo's own exit hook terminates EGL (a
@@ -43,6 +60,53 @@ def _close_renderers() -> None:
 def _valid_choice(name: str, value: Any, choices: Sequence[Any]) -> None:
     if value not in choices:
         raise ValueError(f"Invalid {name}={value!r}; valid choices: {', '.join(repr(c) for c in choices)}")
+
+
+class SimFaultDetector:
+    """Finds MuJoCo instabilities after a step: warning counters, non-finite ``qpos``, huge speeds or forces.
+
+    The suite's envs end an episode whose simulation went unstable with ``truncated=True`` and
+    ``info["sim_error"]`` (the text :meth:`check` returns) instead of returning garbage or raising, so
+    a long run only loses that episode. A check costs a few microseconds (a step costs 0.2-7 ms).
+
+    :param mujoco: the mujoco module
+    :param data: the ``MjData`` of the env
+    :param max_force: bound on the constraint forces (:data:`MAX_CONSTRAINT_FORCE`)
+    :param max_speed: bound on ``|qvel|`` (:data:`MAX_SPEED`)
+    """
+
+    def __init__(
+        self, mujoco: Any, data: Any, max_force: float = MAX_CONSTRAINT_FORCE, max_speed: float = MAX_SPEED
+    ) -> None:
+        self.data = data
+        self.max_force = float(max_force)
+        self.max_speed = float(max_speed)
+        self._names = SIM_FAULT_WARNINGS
+        self._warnings = np.array([int(getattr(mujoco.mjtWarning, name)) for name in SIM_FAULT_WARNINGS])
+
+    def clear(self) -> None:
+        """Zero the fault counters (at reset: MuJoCo's own resets zero them too, soft resets may not)."""
+        self.data.warning.number[self._warnings] = 0
+
+    def check(self) -> str | None:
+        """What went wrong in the step just taken, or None."""
+        data = self.data
+        counts = data.warning.number[self._warnings]
+        if counts.any():
+            i = int(np.flatnonzero(counts)[0])
+            info = int(data.warning[int(self._warnings[i])].lastinfo)
+            return f"MuJoCo warning {self._names[i]} (index {info}, {int(counts[i])}x): the simulation went unstable"
+        # One sum: a NaN or inf anywhere makes it non-finite.
+        if not math.isfinite(float(data.qpos.sum())):
+            return "non-finite qpos after the step"
+        # ``not x <= bound`` is also true for NaN (numpy's max propagates it).
+        speed = float(np.abs(data.qvel).max(initial=0.0))
+        if not speed <= self.max_speed:
+            return f"joint speed {speed:.3g} above {self.max_speed:.3g} (a body was flung)"
+        force = float(np.abs(data.efc_force).max(initial=0.0))
+        if not force <= self.max_force:
+            return f"constraint force {force:.3g} above {self.max_force:.3g} (interpenetration or an explosion)"
+        return None
 
 
 def _import_mujoco() -> Any:
@@ -90,6 +154,10 @@ class MetaWorldC2FEnv(gym.Env):
         the controller's tracking lag.
     :param joint_limit_margin: how far (rad) a target may lie beyond a joint's range, so that the arm can
         press against its joint limits as hard as the mocap-driven arm of ``ee_delta`` does.
+
+    A step whose simulation goes unstable (see :class:`SimFaultDetector`; a ``mujoco.FatalError`` too)
+    returns the previous observation, reward 0, ``truncated=True`` and ``info["sim_error"]`` (the cause),
+    and resets the physics; the next call must be ``reset()``. ``n_sim_errors`` counts such steps.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 80}
@@ -180,6 +248,11 @@ class MetaWorldC2FEnv(gym.Env):
         self._target = np.zeros(len(ARM_JOINTS))
         self._mw_obs = np.zeros(MW_OBS_DIM)
         self._renderer: Any = None
+        self.sim_faults = SimFaultDetector(self._mujoco, self.data)
+        #: Steps that ended in a simulator fault since the env was made.
+        self.n_sim_errors = 0
+        self._faulted: str | None = None
+        self._last_obs: Any = None
 
         if control == "joint_delta":
             self.action_space = spaces.Box(-1.0, 1.0, shape=(PROPRIO_DIM,), dtype=np.float32)
@@ -293,7 +366,10 @@ class MetaWorldC2FEnv(gym.Env):
             # The weld would fight the joint controller: the arm is driven by joint torques only.
             self.data.eq_active[self._weld_ids] = 0
             self._target = self.data.qpos[self._arm_qpos].copy()
-        return self._get_obs(), {"is_success": False}
+        self.sim_faults.clear()
+        self._faulted = None
+        self._last_obs = self._get_obs()
+        return self._last_obs, {"is_success": False}
 
     def step(
         self, action: np.ndarray
@@ -302,24 +378,46 @@ class MetaWorldC2FEnv(gym.Env):
         action = np.asarray(action, dtype=np.float64)
         if action.shape != self.action_space.shape:
             raise ValueError(f"Expected an action of shape {self.action_space.shape}, got {action.shape}")
+        if self._faulted is not None:
+            raise RuntimeError(f"The last step ended in a simulator fault ({self._faulted}): call reset() first")
         action = np.clip(action, -1.0, 1.0)
-        if self.control == "ee_delta":
-            mw_obs, _, _, _, mw_info = self._mw.step(action)
-            self._mw_obs = np.asarray(mw_obs, dtype=np.float64)
-        else:
-            self._joint_step(action)
-            mw = self._mw
-            mw.curr_path_length += 1
-            for site in mw._target_site_config:
-                mw._set_pos_site(*site)
-            self._mujoco.mj_forward(self.model, self.data)
-            mw_obs = np.clip(mw._get_obs(), mw.sawyer_observation_space.low, mw.sawyer_observation_space.high)
-            self._mw_obs = mw_obs
+        try:
+            if self.control == "ee_delta":
+                mw_obs, _, _, _, mw_info = self._mw.step(action)
+            else:
+                self._joint_step(action)
+                mw = self._mw
+                mw.curr_path_length += 1
+                for site in mw._target_site_config:
+                    mw._set_pos_site(*site)
+                self._mujoco.mj_forward(self.model, self.data)
+                mw_obs = np.clip(mw._get_obs(), mw.sawyer_observation_space.low, mw.sawyer_observation_space.high)
+            fault = self.sim_faults.check()
+        except self._mujoco.FatalError as exc:
+            fault = f"MuJoCo error: {exc}"
+        if fault is not None:
+            return self._fault_step(fault)
+        self._mw_obs = np.asarray(mw_obs, dtype=np.float64)
+        if self.control == "joint_delta":
             # Meta-World's success tests depend on object poses only; the action is passed for its
             # shaped-reward terms (unused here) in its own 4-d layout.
-            _, mw_info = mw.evaluate_state(mw_obs, np.array([0.0, 0.0, 0.0, action[-1]]))
+            _, mw_info = self._mw.evaluate_state(self._mw_obs, np.array([0.0, 0.0, 0.0, action[-1]]))
         success = bool(mw_info["success"])
-        return self._get_obs(), float(success), success, False, {"is_success": success}
+        self._last_obs = self._get_obs()
+        return self._last_obs, float(success), success, False, {"is_success": success}
+
+    def _fault_step(self, fault: str) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """End the episode on a simulator fault: the last sane observation, truncation, physics reset."""
+        self.n_sim_errors += 1
+        self._faulted = fault
+        # Back to a sane state at once (what the next reset() builds on, and what render() would draw).
+        try:
+            self._mujoco.mj_resetData(self.model, self.data)
+            self._mujoco.mj_forward(self.model, self.data)
+        except self._mujoco.FatalError:  # MuJoCo still failing: reset() rebuilds the state from scratch
+            pass
+        self.sim_faults.clear()
+        return self._last_obs, 0.0, False, True, {"is_success": False, "sim_error": fault}
 
     def _joint_step(self, action: np.ndarray) -> None:
         mujoco, model, data = self._mujoco, self.model, self.data

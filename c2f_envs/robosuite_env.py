@@ -18,7 +18,14 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from c2f_envs.metaworld_env import CONTROL_MODES, OBS_MODES, PROPRIO_KEY, _import_mujoco, _valid_choice
+from c2f_envs.metaworld_env import (
+    CONTROL_MODES,
+    OBS_MODES,
+    PROPRIO_KEY,
+    SimFaultDetector,
+    _import_mujoco,
+    _valid_choice,
+)
 
 #: robosuite environments of the suite (single Panda arm; Wipe and the two-arm tasks are left out).
 RS_TASK_NAMES = (
@@ -173,6 +180,11 @@ class RobosuiteC2FEnv(gym.Env):
     :param joint_limit_margin: how far (rad) a target may lie beyond a joint's range.
     :param render_mesh_cell: grid cell (m) for coarsening the visual meshes before the first render (see
         :func:`simplify_meshes`); ``0`` renders the original meshes (2-3x slower on a CPU).
+
+    A step whose simulation goes unstable (see :class:`c2f_envs.metaworld_env.SimFaultDetector`; a
+    ``mujoco.FatalError`` too) returns the previous observation, reward 0, ``truncated=True`` and
+    ``info["sim_error"]`` (the cause), and resets the physics; the next call must be ``reset()``.
+    ``n_sim_errors`` counts such steps.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
@@ -291,6 +303,11 @@ class RobosuiteC2FEnv(gym.Env):
         self._arm_block = np.ix_(self._arm_dof, self._arm_dof)
         self._renderer: Any = None
         self._scene_option: Any = None
+        self.sim_faults = SimFaultDetector(self._mujoco, self.data)
+        #: Steps that ended in a simulator fault since the env was made.
+        self.n_sim_errors = 0
+        self._faulted: str | None = None
+        self._last_obs: Any = None
 
         n_arm = len(self._arm_qpos)
         act_dim = n_arm + 1 if control == "joint_delta" else int(self._rs.action_dim)
@@ -447,7 +464,10 @@ class RobosuiteC2FEnv(gym.Env):
         self._rs.rng.bit_generator.state = child.bit_generator.state
         self._rs.reset()
         self._target = self.data.qpos[self._arm_qpos].copy()
-        return self._get_obs(), {"is_success": False}
+        self.sim_faults.clear()
+        self._faulted = None
+        self._last_obs = self._get_obs()
+        return self._last_obs, {"is_success": False}
 
     def step(
         self, action: np.ndarray
@@ -456,13 +476,35 @@ class RobosuiteC2FEnv(gym.Env):
         action = np.asarray(action, dtype=np.float64)
         if action.shape != self.action_space.shape:
             raise ValueError(f"Expected an action of shape {self.action_space.shape}, got {action.shape}")
+        if self._faulted is not None:
+            raise RuntimeError(f"The last step ended in a simulator fault ({self._faulted}): call reset() first")
         action = np.clip(action, -1.0, 1.0)
-        if self.control == "ee_delta":
-            self._rs.step(action)
-        else:
-            self._joint_step(action)
+        try:
+            if self.control == "ee_delta":
+                self._rs.step(action)
+            else:
+                self._joint_step(action)
+            fault = self.sim_faults.check()
+        except self._mujoco.FatalError as exc:
+            fault = f"MuJoCo error: {exc}"
+        if fault is not None:
+            return self._fault_step(fault)
         success = bool(self._rs._check_success())
-        return self._get_obs(), float(success), success, False, {"is_success": success}
+        self._last_obs = self._get_obs()
+        return self._last_obs, float(success), success, False, {"is_success": success}
+
+    def _fault_step(self, fault: str) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """End the episode on a simulator fault: the last sane observation, truncation, physics reset."""
+        self.n_sim_errors += 1
+        self._faulted = fault
+        # Back to a sane state at once (what the next reset() builds on, and what render() would draw).
+        try:
+            self._mujoco.mj_resetData(self.model, self.data)
+            self._mujoco.mj_forward(self.model, self.data)
+        except self._mujoco.FatalError:  # MuJoCo still failing: reset() rebuilds the state from scratch
+            pass
+        self.sim_faults.clear()
+        return self._last_obs, 0.0, False, True, {"is_success": False, "sim_error": fault}
 
     def _joint_step(self, action: np.ndarray) -> None:
         # robosuite's own step runs its controller stack in Python at every 2 ms substep (~75% of a step);

@@ -173,7 +173,7 @@ class ARSQ(C2FOffPolicyAlgorithm):
         bc_loss = self._bc_loss(adv, act_idx, data.is_demo)
         loss = self.rl_coef * rl_loss + self.bc_coef * bc_loss
 
-        self._optimize(loss)
+        self._optimize(loss, {"critic_loss": rl_loss, "bc_loss": bc_loss})
         polyak_update(
             [*self.value_net.parameters(), *self.advantage_net.parameters()],
             [*self.value_net_target.parameters(), *self.advantage_net_target.parameters()],

@@ -18,6 +18,8 @@ first one at or after each multiple of ``checkpoint_every``, and hold the evalua
 that point. Each file is written atomically and ``latest.json`` is written last, so a kill at any
 moment leaves the previous checkpoint usable. A resumed run restarts from it, drops what was
 recorded after it (evaluations, monitor rows) and redoes those steps on the same schedule.
+``latest.json`` names the sb3-c2f version and the task that wrote it: another version, or a
+checkpoint of another task, is refused with a clear error instead of being misread.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ from typing import Any
 
 import yaml
 
-from sb3_c2f.common.utils import atomic_write
+from sb3_c2f.common.utils import atomic_write, check_saved_version, package_version
 
 
 def env_dir_name(env_id: str) -> str:
@@ -129,6 +131,21 @@ def check_compatible(spec: RunSpec) -> None:
         )
 
 
+def check_checkpoint(state: dict[str, Any], spec: RunSpec, ckpt_dir: Path) -> None:
+    """Refuse a checkpoint written by another sb3-c2f version or for another task or algorithm."""
+    where = f"The checkpoint {ckpt_dir / 'latest.json'}"
+    try:
+        check_saved_version(state.get("sb3_c2f_version"), where)
+    except ValueError as exc:
+        raise ValueError(f"{exc} To restart the run from scratch instead, delete {ckpt_dir}.") from exc
+    for key, own in (("task", spec.task), ("algo", spec.algo)):
+        if state.get(key, own) != own:
+            raise ValueError(
+                f"{where} belongs to {key} {state[key]!r}, this run is {own!r}: the run folder holds another run's "
+                f"checkpoint. Delete {ckpt_dir} (or use another --out)."
+            )
+
+
 @contextmanager
 def _run_lock(run_dir: Path) -> Iterator[None]:
     """An exclusive lock on the run folder, so that two processes never train the same run."""
@@ -208,11 +225,16 @@ class _Run:
         t = int(model.num_timesteps)
         target = self.ckpt_dir / str(t)
         atomic_write(target / "model.zip", "zip", lambda f: model.save(f))
+        if hasattr(model.replay_buffer, "env_id"):  # demo buffers of every algorithm: stamped with the task
+            model.replay_buffer.env_id = self.spec.task
         atomic_write(target / "replay_buffer.pkl", "pkl", lambda f: save_to_pkl(f, model.replay_buffer, 0))
         rows = dict(self.monitor_rows)
         for monitor in self.monitors:
             rows[Path(monitor.results_writer.file_handler.name).name] = len(monitor.get_episode_rewards())
         state = {
+            "sb3_c2f_version": package_version(),
+            "task": self.spec.task,
+            "algo": self.spec.algo,
             "timesteps": t,
             "dir": target.name,
             "history": self.history.to_state(),
@@ -224,6 +246,9 @@ class _Run:
         }
         write_json(self.ckpt_dir / "latest.json", state)
         self.last_ckpt = t
+        # Named by the error of a non-finite loss, should one stop the run.
+        if hasattr(model, "last_checkpoint"):
+            model.last_checkpoint = str(target / "model.zip")
         for old in self.ckpt_dir.iterdir():
             if old.is_dir() and old.name != target.name:
                 shutil.rmtree(old, ignore_errors=True)
@@ -297,6 +322,7 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
         n_envs = int(hyperparams.get("n_envs", 1))
         state = read_json(run.ckpt_dir / "latest.json")
         if state is not None:
+            check_checkpoint(state, spec, run.ckpt_dir)
             run.segment = int(state["segment"]) + 1
             _restore_monitor_files(run_dir, state["monitor_rows"])
             run.monitor_rows = dict(state["monitor_rows"])

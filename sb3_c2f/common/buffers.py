@@ -38,7 +38,6 @@ action (float32) and 48 bytes of rewards, flags, links and sampling weights.
 
 from __future__ import annotations
 
-import os
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any, NamedTuple
@@ -51,6 +50,13 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from c2f_envs.frame_stack import channel_axis, single_frame_shape
 from sb3_c2f.common.demos import Episode, is_successful, validate_episode
+from sb3_c2f.common.utils import (
+    CHECK_FINITE_MODES,
+    available_memory,
+    check_saved_version,
+    first_non_finite,
+    package_version,
+)
 
 TensorObs = th.Tensor | dict[str, th.Tensor]
 NumpyObs = np.ndarray | dict[str, np.ndarray]
@@ -59,6 +65,8 @@ NumpyObs = np.ndarray | dict[str, np.ndarray]
 SAMPLING_MODES = ("episode", "transition")
 #: Redraws of rows with lost frame history before ``sample()`` gives up (each redraw is vectorised).
 _MAX_REDRAWS = 100
+#: Values of ``memory_check``: what a buffer larger than the available memory does at construction.
+MEMORY_CHECKS = ("error", "warn", "off")
 
 
 class DemoReplayBufferSamples(NamedTuple):
@@ -256,6 +264,15 @@ class TransitionStore:
             arrays += list(obs.values()) if isinstance(obs, dict) else [obs]
         return sum(a.nbytes for a in arrays)
 
+    @staticmethod
+    def planned_nbytes(capacity: int, layouts: dict[str | None, FrameLayout], action_dim: int) -> int:
+        """:attr:`nbytes` of a store of ``capacity`` rows, computed without allocating it."""
+        frames = sum(int(np.prod(lay.frame)) * np.dtype(lay.dtype).itemsize for lay in layouts.values())
+        block = max(1, min(64, capacity))  # RowWeights pads its weights to whole blocks
+        weights = -(-capacity // block) * block * 8
+        # Two frames, the float32 action, then reward (4), four flags (4), three links (24), step and ep_len (8).
+        return capacity * (2 * frames + 4 * action_dim + 40) + weights
+
     def new_episode_ids(self, k: int) -> np.ndarray:
         ids = self.n_episodes + np.arange(k, dtype=np.int64)
         self.n_episodes += k
@@ -436,18 +453,16 @@ class TransitionStore:
             steps += cont
         return returns.astype(np.float32), last, steps
 
-    def __getstate__(self) -> dict[str, Any]:
-        state = self.__dict__.copy()
-        del state["weights"]  # derived from ep_len: rebuilt when loaded
-        return state
-
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
-        self.weights = RowWeights(self.capacity)
-        size = self.size()
-        lengths = self.ep_len[:size]
-        self.weights.weights[:size] = np.where(lengths > 0, 1.0 / np.maximum(lengths, 1), 0.0)
-        self.weights.rebuild()
+        if "weights" not in state:
+            # Files of earlier versions left the weights out: rebuilt from ep_len (the block sums may
+            # then differ from the saved ones in the last bits, and so may draws on a boundary).
+            self.weights = RowWeights(self.capacity)
+            size = self.size()
+            lengths = self.ep_len[:size]
+            self.weights.weights[:size] = np.where(lengths > 0, 1.0 / np.maximum(lengths, 1), 0.0)
+            self.weights.rebuild()
 
 
 if TYPE_CHECKING:
@@ -490,6 +505,14 @@ class DemoReplayBuffer(_Base):
         :class:`c2f_envs.frame_stack.FrameStack` stacks them); only the newest frame is stored
     :param sampling: ``"episode"`` (an episode uniformly, then a step; the authors') or
         ``"transition"`` (uniform over rows)
+    :param memory_check: what happens when both stores, once full, would need more memory than is
+        available now: ``"error"`` (default) raises a ``MemoryError`` naming the bytes needed, before
+        anything is allocated; ``"warn"`` warns and builds the buffer (numpy commits memory only as rows
+        are written, so a run that never fills it may fit); ``"off"`` says nothing
+    :param check_finite: ``"raise"`` (default): :meth:`add` rejects NaN and inf in observations,
+        actions and rewards with a ``ValueError`` naming the array, the env and its episode step;
+        ``"warn"``: warn once and store them, as SB3's ``VecCheckNan`` passes them on (training then
+        stops at the first non-finite loss)
     """
 
     def __init__(
@@ -508,6 +531,8 @@ class DemoReplayBuffer(_Base):
         relabel_successes: bool = True,
         frame_stack: int = 1,
         sampling: str = "episode",
+        memory_check: str = "error",
+        check_finite: str = "raise",
     ) -> None:
         BaseBuffer.__init__(self, buffer_size, observation_space, action_space, device, n_envs=n_envs)
         if optimize_memory_usage:
@@ -520,6 +545,10 @@ class DemoReplayBuffer(_Base):
             raise ValueError(f"frame_stack must be a positive int, got {frame_stack!r}")
         if sampling not in SAMPLING_MODES:
             raise ValueError(f"sampling must be one of {SAMPLING_MODES}, got {sampling!r}")
+        if memory_check not in MEMORY_CHECKS:
+            raise ValueError(f"memory_check must be one of {MEMORY_CHECKS}, got {memory_check!r}")
+        if check_finite not in CHECK_FINITE_MODES:
+            raise ValueError(f"check_finite must be one of {CHECK_FINITE_MODES}, got {check_finite!r}")
         self.optimize_memory_usage = False
         self.handle_timeout_termination = handle_timeout_termination
         self.demo_batch_size = demo_batch_size
@@ -528,10 +557,17 @@ class DemoReplayBuffer(_Base):
         self.relabel_successes = relabel_successes
         self.frame_stack = int(frame_stack)
         self.sampling = sampling
+        self.memory_check = memory_check
+        self.check_finite = check_finite
+        #: The Gymnasium id of the task whose transitions these are (set by the algorithm when it saves).
+        self.env_id: str | None = None
+        self._finite_warned = False
         self.layouts = _layouts(observation_space, self.frame_stack)
+        demo_size = demo_buffer_size or buffer_size
+        if memory_check != "off":
+            _check_memory(buffer_size, demo_size, self.layouts, self.action_dim, memory_check)
         self.online = TransitionStore(buffer_size, self.layouts, self.action_dim)
-        self.demos = TransitionStore(demo_buffer_size or buffer_size, self.layouts, self.action_dim)
-        _warn_if_too_large((self.online, self.demos))
+        self.demos = TransitionStore(demo_size, self.layouts, self.action_dim)
         self.n_relabelled = 0
         self.end_episodes()
 
@@ -543,6 +579,20 @@ class DemoReplayBuffer(_Base):
     def _sync_position(self) -> None:
         # SB3's ring counters mirror the online store's (SB3 reads them, the store owns them).
         self.pos, self.full = self.online.pos, self.online.full
+
+    def __getstate__(self) -> dict[str, Any]:
+        # The version stamp lets a later sb3-c2f refuse this file clearly instead of misreading it.
+        return {**self.__dict__, "saved_by": package_version()}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        state = dict(state)
+        check_saved_version(state.pop("saved_by", None), "This replay buffer")
+        # Buffers saved before these options existed behave as they were built.
+        state.setdefault("memory_check", "warn")
+        state.setdefault("check_finite", "raise")
+        state.setdefault("_finite_warned", False)
+        state.setdefault("env_id", None)
+        self.__dict__.update(state)
 
     def reset(self) -> None:
         """Empty the online store (the demo store is kept)."""
@@ -568,6 +618,8 @@ class DemoReplayBuffer(_Base):
         infos: list[dict[str, Any]],
     ) -> None:
         done = np.asarray(done, dtype=bool).reshape(self.n_envs)
+        if not (self._finite_warned and self.check_finite == "warn"):
+            self._check_finite(observations=obs, next_observations=next_obs, actions=action, rewards=reward)
         if self.handle_timeout_termination:
             timeouts = np.array([bool(info.get("TimeLimit.truncated", False)) for info in infos])
         else:
@@ -604,6 +656,29 @@ class DemoReplayBuffer(_Base):
                 self._end_episode(env_idx)
         self._last_row = np.where(done, -1, rows)
         self._sync_position()
+
+    def _check_finite(self, **arrays: Any) -> None:
+        """Reject (or, with ``check_finite="warn"``, report once) NaN and inf in what :meth:`add` receives."""
+        for name, value in arrays.items():
+            found = first_non_finite(value)
+            if found is None:
+                continue
+            key, env_idx, count = found
+            where = f"{name}[{key!r}]" if key is not None else name
+            step = len(self._episode_rows[env_idx]) if env_idx < len(self._episode_rows) else 0
+            source = "the policy (or the caller of add)" if name == "actions" else "the env"
+            message = (
+                f"A non-finite value (NaN or inf) in {where} of env {env_idx} (step {step} of its episode, {count} "
+                f"value{'s' * (count != 1)}) reached the replay buffer; it came from {source}. Find the step that "
+                "made it with SB3's VecCheckNan(env, raise_exception=True) and fix it there (c2f_envs envs end an "
+                "unstable simulation with info['sim_error'] instead). check_finite='warn' stores such values anyway, "
+                "as VecCheckNan passes them on; training then stops at the first non-finite loss."
+            )
+            if self.check_finite == "raise":
+                raise ValueError(message)
+            self._finite_warned = True
+            warnings.warn(message)
+            return
 
     def _end_episode(self, env_idx: int) -> None:
         rows = self._episode_rows[env_idx]
@@ -846,18 +921,28 @@ def _layouts(space: spaces.Space, k: int) -> dict[str | None, FrameLayout]:
     return {None: layout(space, None)}
 
 
-def _warn_if_too_large(stores: Sequence[TransitionStore]) -> None:
-    """numpy allocates lazily, so a buffer larger than memory fails late: say so up front."""
-    try:
-        pages, page_size = os.sysconf("SC_AVPHYS_PAGES"), os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):  # not available on this platform
+def _check_memory(online: int, demos: int, layouts: dict[str | None, FrameLayout], action_dim: int, mode: str) -> None:
+    """numpy commits memory lazily, so a buffer larger than memory would be killed late, when it fills:
+    check before allocating."""
+    available = available_memory()
+    if available is None:  # not known on this platform
         return
-    total = sum(store.nbytes for store in stores)
-    if total > pages * page_size:
-        warnings.warn(
-            f"The replay buffer needs {total / 1e9:.1f} GB when full but only {pages * page_size / 1e9:.1f} GB "
-            "of memory are free: lower buffer_size (and demo_buffer_size)."
-        )
+    need_online = TransitionStore.planned_nbytes(online, layouts, action_dim)
+    need_demos = TransitionStore.planned_nbytes(demos, layouts, action_dim)
+    total = need_online + need_demos
+    if total <= available:
+        return
+    message = (
+        f"The replay buffer needs {total:,} bytes ({total / 1e9:.1f} GB) when full (online store: {online:,} rows, "
+        f"{need_online:,} bytes; demo store: {demos:,} rows, {need_demos:,} bytes) but only {available:,} bytes "
+        f"({available / 1e9:.1f} GB) of memory are available. Lower buffer_size and demo_buffer_size (images: "
+        "frame_stack stores one frame per row whatever K, smaller images or fewer cameras also help), or pass "
+        "memory_check='warn' (replay_buffer_kwargs of an algorithm) to build it anyway: memory is committed as "
+        "rows are written, so a run that never fills it may fit."
+    )
+    if mode == "error":
+        raise MemoryError(message)
+    warnings.warn(message)
 
 
 def _info_success(info: dict[str, Any]) -> bool:

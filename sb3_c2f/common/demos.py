@@ -25,13 +25,14 @@ from gymnasium import spaces
 
 from c2f_envs.episodes import Episode, EpisodeRecorder
 from c2f_envs.frame_stack import channel_axis, single_frame_shape
-from sb3_c2f.common.utils import atomic_write
+from sb3_c2f.common.utils import atomic_write, first_non_finite
 
 __all__ = [
     "DemoSource",
     "Episode",
     "EpisodeRecorder",
     "check_actions",
+    "check_finite_episode",
     "is_successful",
     "load_episodes",
     "load_minari",
@@ -61,7 +62,11 @@ def episode_length(episode: Episode) -> int:
 
 
 def validate_episode(episode: Episode, index: int = 0) -> None:
-    """Check that ``episode`` follows the Minari layout (``T + 1`` observations, ``T`` of the rest)."""
+    """Check that ``episode`` follows the Minari layout (``T + 1`` observations, ``T`` of the rest)
+    and that its observations, actions and rewards are finite.
+
+    :raises ValueError: naming the episode, the key and the first step at fault
+    """
     if not isinstance(episode, Mapping):
         raise TypeError(f"Episode {index} must be a dict with keys {_REQUIRED}, got {type(episode).__name__}")
     missing = [k for k in _REQUIRED if k not in episode]
@@ -78,6 +83,27 @@ def validate_episode(episode: Episode, index: int = 0) -> None:
     for key in ("rewards", "terminations", "truncations"):
         if len(episode[key]) != t:
             raise ValueError(f"Episode {index}: {key} has {len(episode[key])} rows, expected {t} (one per action)")
+    check_finite_episode(episode, index)
+
+
+def check_finite_episode(episode: Episode, index: int = 0) -> None:
+    """Reject NaN and inf in an episode's observations, actions and rewards (one pass over each array).
+
+    A single NaN in a demonstration turns every loss it enters into NaN; found here, it is reported
+    with its place before anything is trained on it.
+
+    :raises ValueError: naming the episode, the key and the first step holding a non-finite value
+    """
+    for name in ("observations", "actions", "rewards"):
+        found = first_non_finite(episode[name])  # type: ignore[literal-required]
+        if found is None:
+            continue
+        key, step, count = found
+        where = f"{name}[{key!r}]" if key is not None else name
+        raise ValueError(
+            f"Episode {index}: {where} hold a non-finite value (NaN or inf) at step {step} ({count} in all). "
+            "Demonstrations and datasets must be finite: repair or drop that episode (or re-record it)."
+        )
 
 
 def match_observations(obs: Any, space: spaces.Space, index: int = 0, frame_stack: int = 1) -> Any:

@@ -76,7 +76,9 @@ def project(
     # Snap float noise so that on-grid targets put all their mass on one atom.
     b_round = b.round()
     b = th.where((b - b_round).abs() < 1e-4, b_round, b)
-    lower = b.floor().long()
+    # The clamp changes nothing for finite targets; a NaN one (NaN rewards) would otherwise become an
+    # out-of-range index and crash scatter_add_: clamped, it stays NaN, and so does the loss it enters.
+    lower = b.floor().long().clamp(0, n_atoms - 1)
     upper = (lower + 1).clamp(max=n_atoms - 1)
     frac_upper = b - lower.to(b.dtype)
     out = th.zeros_like(probs)

@@ -2,14 +2,19 @@
 
 CQN and ARSQ differ only in their networks and losses; everything around them
 (demo loading and validation, the demo-augmented buffer, warm-up quantisation,
-``pretrain``, ``q_value``, atomic save) lives here.
+``pretrain``, ``q_value``, atomic save, the non-finite loss check, version and env stamps of
+saved files, the count of simulator faults) lives here.
 """
 
 from __future__ import annotations
 
+import contextvars
 import io
+import json
+import math
 import pathlib
 import warnings
+import zipfile
 from abc import abstractmethod
 from collections.abc import Iterable
 from typing import Any, TypeVar
@@ -22,18 +27,35 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
-from stable_baselines3.common.save_util import save_to_pkl
+from stable_baselines3.common.save_util import load_from_pkl, open_path, save_to_pkl
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import configure_logger
+from stable_baselines3.common.vec_env import VecEnv
 from tqdm.auto import tqdm
 
 from sb3_c2f.common.buffers import DemoDictReplayBuffer, DemoReplayBuffer, DemoReplayBufferSamples, env_frame_stack
-from sb3_c2f.common.demos import DemoSource, Episode, check_actions, match_observations, resolve_demonstrations
+from sb3_c2f.common.demos import (
+    DemoSource,
+    Episode,
+    check_actions,
+    match_observations,
+    resolve_demonstrations,
+    validate_episode,
+)
 from sb3_c2f.common.networks import augment_observations
 from sb3_c2f.common.policies import C2FPolicy, check_policy_space
-from sb3_c2f.common.utils import atomic_write
+from sb3_c2f.common.utils import (
+    CHECK_FINITE_MODES,
+    atomic_write,
+    check_saved_version,
+    describe_non_finite,
+    package_version,
+)
 
 SelfC2F = TypeVar("SelfC2F", bound="C2FOffPolicyAlgorithm")
+#: Set while :meth:`C2FOffPolicyAlgorithm.load` rebuilds a model: its new (empty) buffer then only warns when it
+#: would not fit in memory, so that a model loaded for inference, or before load_replay_buffer, still loads.
+_LOADING: contextvars.ContextVar[bool] = contextvars.ContextVar("sb3_c2f_loading", default=False)
 
 
 def check_action_space(space: spaces.Space) -> None:
@@ -53,6 +75,72 @@ def check_action_space(space: spaces.Space) -> None:
 #: Loss normalisations (issue "faithful by default", item 5): ``"authors"`` as in the authors' code,
 #: ``"mean"`` this project's first version (each loss a plain mean over its terms; see each algorithm).
 LOSS_NORMALIZATIONS = ("authors", "mean")
+
+
+class NonFiniteLossError(FloatingPointError):
+    """A loss of an update was NaN or inf; training stopped before the optimizer step wrote it into the networks.
+
+    :param update: the number of the update (``_n_updates`` counting it)
+    :param terms: the loss and its terms at that update
+    :param last_checkpoint: the file the model was last saved to or loaded from (None: neither)
+    :param message: the error message
+    """
+
+    def __init__(self, update: int, terms: dict[str, float], last_checkpoint: str | None, message: str) -> None:
+        super().__init__(message)
+        self.update = update
+        self.terms = terms
+        self.last_checkpoint = last_checkpoint
+
+
+def env_id_of(env: Any) -> str | None:
+    """The Gymnasium id of an env or of the envs of a VecEnv (None when unregistered or mixed)."""
+    if env is None:
+        return None
+    try:
+        specs = env.get_attr("spec") if isinstance(env, VecEnv) else [env.spec]
+    except Exception:  # an env without a spec attribute
+        return None
+    ids = {getattr(spec, "id", None) for spec in specs}
+    found = ids.pop() if len(ids) == 1 else None
+    return found if isinstance(found, str) else None
+
+
+def read_model_stamps(path: str | pathlib.Path | io.BufferedIOBase) -> dict[str, Any]:
+    """The ``sb3_c2f_version`` and ``env_id`` a saved model holds (missing keys: not stamped).
+
+    Only the archive's small ``data`` entry is read, not the parameters.
+
+    :raises ValueError: when the file is not a complete model archive
+    """
+    if isinstance(path, io.BufferedIOBase):
+        start = path.tell()
+        try:
+            data = _read_data_entry(path, "the model file object")
+        finally:
+            path.seek(start)
+    else:
+        file = open_path(path, "r", verbose=0, suffix="zip")
+        try:
+            data = _read_data_entry(file, str(path))
+        finally:
+            file.close()
+    return {key: data.get(key) for key in ("sb3_c2f_version", "env_id") if key in data}
+
+
+def _read_data_entry(file: Any, name: str) -> dict[str, Any]:
+    try:
+        with zipfile.ZipFile(file) as archive:
+            if "data" not in archive.namelist():
+                return {}
+            data = json.loads(archive.read("data"))
+    except (zipfile.BadZipFile, EOFError, json.JSONDecodeError) as exc:
+        raise ValueError(
+            f"{name} is not a complete model file ({type(exc).__name__}: {exc}); it may have been cut off while it "
+            "was written. sb3-c2f writes models atomically, so the previous save of the same path is intact: load "
+            "that one (or the last checkpoint)."
+        ) from exc
+    return data if isinstance(data, dict) else {}
 
 
 class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
@@ -89,6 +177,9 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
     :param augment_images: random shift of image observations in ``train()``
     :param max_grad_norm: gradient clipping (None: off, as in the papers)
     :param mixed_precision: run the update's matrix products under bf16 autocast (see :meth:`_autocast`)
+    :param check_finite: NaN and inf in observations reaching ``predict`` and in what the replay buffer
+        receives: ``"raise"`` (default) a ``ValueError`` naming where; ``"warn"`` warn once and let them
+        through, as SB3's ``VecCheckNan`` does (a non-finite loss then stops training, whatever this says)
     :param replay_buffer_class: replay buffer class (default: the demo-augmented buffer)
     :param replay_buffer_kwargs: its keyword arguments
     :param policy_kwargs: policy keyword arguments
@@ -130,6 +221,7 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         augment_images: bool = True,
         max_grad_norm: float | None = None,
         mixed_precision: bool = False,
+        check_finite: str = "raise",
         replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -142,6 +234,8 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
     ) -> None:
         if loss_normalization not in LOSS_NORMALIZATIONS:
             raise ValueError(f"loss_normalization must be one of {LOSS_NORMALIZATIONS}, got {loss_normalization!r}")
+        if check_finite not in CHECK_FINITE_MODES:
+            raise ValueError(f"check_finite must be one of {CHECK_FINITE_MODES}, got {check_finite!r}")
         if env is not None:
             # Check before SB3's assertion so that the user gets an actionable message.
             env = maybe_make_env(env, verbose)
@@ -188,7 +282,14 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         self.augment_images = augment_images
         self.max_grad_norm = max_grad_norm
         self.mixed_precision = mixed_precision
+        self.check_finite = check_finite
         self._policy_alias = policy if isinstance(policy, str) else None
+        #: The task the model learns (its Gymnasium id), stamped into saved models and replay buffers.
+        self.env_id = env_id_of(self.env)
+        #: Simulator faults (``info["sim_error"]``, see :mod:`c2f_envs`) met while collecting, all runs together.
+        self.n_sim_errors = 0
+        #: The file this model was last saved to or loaded from (named by :class:`NonFiniteLossError`).
+        self.last_checkpoint: str | None = None
         if _init_setup_model:
             self._setup_model()
 
@@ -213,12 +314,26 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
                 "relabel_successes": self.relabel_successes,
                 "sampling": self.sampling,
                 "frame_stack": getattr(self, "frame_stack", 1),
+                "check_finite": getattr(self, "check_finite", "raise"),
                 **self.replay_buffer_kwargs,
             }
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message=".*n_steps=.*is ignored because a custom")
-            super()._setup_model()
+        lenient = (
+            _LOADING.get()
+            and issubclass(self.replay_buffer_class, DemoReplayBuffer)
+            and "memory_check" not in self.replay_buffer_kwargs
+        )
+        if lenient:  # for this construction only: not stored with the model
+            self.replay_buffer_kwargs["memory_check"] = "warn"
+        try:
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", message=".*n_steps=.*is ignored because a custom")
+                super()._setup_model()
+        finally:
+            if lenient:
+                del self.replay_buffer_kwargs["memory_check"]
         self._create_aliases()
+        # Models saved before check_finite existed load with the default.
+        self.policy.check_finite = getattr(self, "check_finite", "raise")
         demos = getattr(self, "demonstrations", None)
         if demos is not None:
             self.add_demonstrations(demos)
@@ -229,7 +344,14 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         """Expose the policy's networks as attributes (each algorithm names its own)."""
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "demonstrations"]
+        # Run-time state: where this process saved, and the bookkeeping of a train() call.
+        run_time = ["last_checkpoint", "_update_number", "_finite_flags"]
+        return [*super()._excluded_save_params(), "demonstrations", *run_time]
+
+    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
+        """SB3's ``set_env``; the model then belongs to the new env's task (stamped into later saves)."""
+        super().set_env(env, force_reset)
+        self.env_id = env_id_of(self.env) or getattr(self, "env_id", None)
 
     def add_demonstrations(self, demonstrations: DemoSource, as_demos: bool = True) -> int:
         """Check episodes against the env's spaces and add them to the replay buffer.
@@ -251,6 +373,7 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         frame_stack = getattr(self.replay_buffer, "frame_stack", 1)
         prepared: list[Episode] = []
         for i, ep in enumerate(episodes):
+            validate_episode(ep, i)  # layout and finiteness first: NaN actions would pass the bounds check
             actions = check_actions(ep["actions"], self.action_space, i)
             obs = match_observations(ep["observations"], self.observation_space, i, frame_stack=frame_stack)
             prepared.append({**ep, "observations": obs, "actions": self.policy.scale_action(actions)})
@@ -303,11 +426,23 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
         stats: dict[str, list[th.Tensor]] = {}
-        for _ in range(gradient_steps):
-            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
-            for key, value in self._update(data).items():
-                stats.setdefault(key, []).append(value)
-        self._n_updates += gradient_steps
+        # Flags of the updates whose finiteness is checked once per call (accelerators, see _optimize).
+        self._finite_flags: list[th.Tensor] = []
+        self._update_number: int | None = None
+        done = 0
+        try:
+            for done in range(gradient_steps):
+                self._update_number = self._n_updates + done + 1
+                data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+                for key, value in self._update(data).items():
+                    stats.setdefault(key, []).append(value)
+            done = gradient_steps
+        finally:
+            self._n_updates += done  # the updates made, also when one of them failed
+            self._update_number = None
+        if self._finite_flags:
+            self._check_deferred_flags(stats)
+        self._finite_flags = []
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         # One .item() per statistic and call, not per update.
         for key, values in stats.items():
@@ -334,14 +469,76 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
             next_obs = augment_observations(next_obs, self.policy.image_keys)
         return obs, next_obs
 
-    def _optimize(self, loss: th.Tensor) -> None:
-        """Backward pass and optimizer step, with optional gradient clipping."""
+    def _optimize(self, loss: th.Tensor, terms: dict[str, th.Tensor] | None = None) -> None:
+        """Backward pass and optimizer step, with optional gradient clipping, unless the loss is not finite.
+
+        The loss is a weighted sum of its terms, so it is non-finite whenever one of them is: one
+        ``isfinite`` on the detached loss is the whole check. On a CPU the result is read at once (there
+        is no device to wait for; a few microseconds) and a non-finite loss raises
+        :class:`NonFiniteLossError` before ``backward``, so the networks and the optimizer keep the state
+        of the previous update. On an accelerator, reading it would stall the device at every update:
+        the flag stays on the device, a non-finite update's gradients are zeroed there (the weights stay
+        finite; the optimizer's momentum still moves them), and :meth:`train` reads all flags of its
+        call at once and raises after the call.
+
+        :param loss: the loss to minimise
+        :param terms: its terms (e.g. ``critic_loss``, ``bc_loss``), named in the error
+        """
         optimizer = self.policy.optimizer
+        deferred = self._defers_finite_check()
+        if not deferred and not math.isfinite(loss.detach().item()):
+            raise self._non_finite_error(self._update_number_now(), {"loss": loss, **(terms or {})})
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
+        if deferred:
+            finite = th.isfinite(loss.detach())
+            for group in optimizer.param_groups:
+                for param in group["params"]:
+                    if param.grad is not None:
+                        param.grad.masked_fill_(~finite, 0.0)
+            if getattr(self, "_finite_flags", None) is None:
+                self._finite_flags = []
+            self._finite_flags.append(finite)
         if self.max_grad_norm is not None:
             th.nn.utils.clip_grad_norm_(optimizer.param_groups[0]["params"], self.max_grad_norm)
         optimizer.step()
+
+    def _defers_finite_check(self) -> bool:
+        """Whether the loss check waits for the end of the ``train()`` call (devices other than the CPU)."""
+        return self.device.type != "cpu"
+
+    def _update_number_now(self) -> int:
+        number = getattr(self, "_update_number", None)
+        return self._n_updates + 1 if number is None else int(number)
+
+    def _check_deferred_flags(self, stats: dict[str, list[th.Tensor]]) -> None:
+        """Raise for the first non-finite update of a :meth:`train` call checked on the device (one sync)."""
+        flags = th.stack(self._finite_flags)
+        self._finite_flags = []
+        if bool(flags.all()):
+            return
+        first = int((~flags).nonzero()[0, 0])
+        terms = {key: values[first] for key, values in stats.items() if key.endswith("loss")}
+        raise self._non_finite_error(self._n_updates - len(flags) + first + 1, terms, deferred=True)
+
+    def _non_finite_error(self, update: int, terms: dict[str, th.Tensor], deferred: bool = False) -> NonFiniteLossError:
+        values = {key: float(value.detach().float().reshape(-1)[0]) for key, value in terms.items()}
+        listed = ", ".join(f"{key}={value:.6g}" for key, value in values.items())
+        if deferred:
+            state = (
+                "its gradients were zeroed on the device, so the weights are finite but moved on with the "
+                "optimizer's momentum until the end of that train() call"
+            )
+        else:
+            state = f"nothing was written into the networks: they hold the weights after update {update - 1}"
+        checkpoint = self.last_checkpoint or "none (this model was neither saved nor loaded in this process)"
+        message = (
+            f"Non-finite loss at update {update} ({listed}); training stopped: {state}. Last checkpoint: "
+            f"{checkpoint}. Likely causes: non-finite rewards or observations (check_finite='warn' lets them into the "
+            "buffer), or a step size too large for the data (lower learning_rate, set max_grad_norm). Fix the cause, "
+            "then resume from the checkpoint (model = CQN.load(path, env); model.load_replay_buffer(...))."
+        )
+        return NonFiniteLossError(update, values, self.last_checkpoint, message)
 
     def learn(
         self: SelfC2F,
@@ -384,6 +581,15 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         :param progress_bar: show a progress bar
         :param log_interval: dump the logger every this many updates
         """
+        for name, value, optional in (
+            ("gradient_steps", gradient_steps, False),
+            ("batch_size", batch_size, True),
+            ("log_interval", log_interval, False),
+        ):
+            if value is None and optional:
+                continue
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+                raise ValueError(f"pretrain(): {name} must be a positive int, got {value!r}")
         if self.replay_buffer.size() == 0 and self.replay_buffer.n_demo_rows == 0:
             raise RuntimeError(
                 "pretrain() needs data: pass demonstrations=..., call add_demonstrations(...) "
@@ -411,9 +617,24 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         :return: ``[batch]`` float array
         """
         self.policy.set_training_mode(False)
+        self.policy.check_observation(observation, "q_value")
+        # SB3 checks the observation's shape against the space (one observation or a batch).
         obs_tensor, _ = self.policy.obs_to_tensor(observation)
-        assert self.action_space.shape is not None
-        acts = np.asarray(actions, dtype=np.float32).reshape(-1, *self.action_space.shape)
+        n_obs = len(next(iter(obs_tensor.values())) if isinstance(obs_tensor, dict) else obs_tensor)
+        shape = tuple(self.action_space.shape or ())
+        acts = np.asarray(actions, dtype=np.float32)
+        given = acts.shape
+        if acts.shape == shape:
+            acts = acts[None]
+        if acts.shape != (n_obs, *shape):
+            single = f" or {shape}" if n_obs == 1 else ""
+            raise ValueError(
+                f"q_value(): actions have shape {given}; for {n_obs} observation{'s' * (n_obs != 1)} they must have "
+                f"shape {(n_obs, *shape)}{single} (one action of the action space {shape} per observation, env units)"
+            )
+        problem = describe_non_finite("actions", acts)
+        if problem is not None:
+            raise ValueError(f"q_value(): {problem}; actions must be finite")
         scaled = th.as_tensor(self.policy.scale_action(acts), device=self.device).reshape(len(acts), -1)
         with th.no_grad():
             q = self.policy.q_value(obs_tensor, scaled)
@@ -426,15 +647,109 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         exclude: Iterable[str] | None = None,
         include: Iterable[str] | None = None,
     ) -> None:
-        """SB3's ``save``, written atomically when ``path`` is a file name."""
+        """SB3's ``save``, written atomically when ``path`` is a file name, stamped with the package version
+        and the env id (:meth:`load` checks both)."""
+        self.sb3_c2f_version = package_version()
         if isinstance(path, io.BufferedIOBase):
             super().save(path, exclude, include)
         else:
-            atomic_write(path, "zip", lambda f: OffPolicyAlgorithm.save(self, f, exclude, include))
+            final = atomic_write(path, "zip", lambda f: OffPolicyAlgorithm.save(self, f, exclude, include))
+            self.last_checkpoint = str(final)
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfC2F],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: GymEnv | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> SelfC2F:
+        """SB3's ``load``, refusing with a clear error a file of another sb3-c2f version or an env of another task.
+
+        To move a model to another task on purpose, load it without ``env`` and call ``set_env``.
+        """
+        stamps = read_model_stamps(path)
+        name = "the model file object" if isinstance(path, io.BufferedIOBase) else f"The model file {path}"
+        check_saved_version(stamps.get("sb3_c2f_version"), name)
+        saved_env, given_env = stamps.get("env_id"), env_id_of(env)
+        if env is not None and saved_env is not None and given_env is not None and saved_env != given_env:
+            raise ValueError(
+                f"{name} holds a model of {saved_env!r}, but the env given is {given_env!r}. Pass an env of the "
+                f"task it was trained on; to move it to {given_env!r} on purpose, load it without env and call "
+                "model.set_env(env)."
+            )
+        token = _LOADING.set(True)
+        try:
+            model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+        except ValueError as exc:
+            if "spaces do not match" not in str(exc):
+                raise
+            raise ValueError(
+                f"{name} holds a model of {saved_env or 'another env'} whose spaces differ from the env given: {exc}. "
+                "Pass the env (and wrappers, e.g. frame_stack) the model was trained with."
+            ) from exc
+        finally:
+            _LOADING.reset(token)
+        if not isinstance(path, io.BufferedIOBase):
+            file = pathlib.Path(path)
+            # SB3 reads "model" as "model.zip" when only the latter exists.
+            model.last_checkpoint = str(file if file.exists() or file.suffix else file.with_suffix(".zip"))
+        return model
 
     def save_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
-        """Pickle the replay buffer (online and demo stores), atomically when ``path`` is a file name."""
+        """Pickle the replay buffer (online and demo stores), atomically when ``path`` is a file name.
+
+        A :class:`DemoReplayBuffer` is stamped with the package version and the env id
+        (:meth:`load_replay_buffer` checks both).
+        """
+        if isinstance(self.replay_buffer, DemoReplayBuffer):
+            self.replay_buffer.env_id = self.env_id
         if isinstance(path, io.BufferedIOBase):
             save_to_pkl(path, self.replay_buffer, self.verbose)
         else:
             atomic_write(path, "pkl", lambda f: save_to_pkl(f, self.replay_buffer, self.verbose))
+
+    def load_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True) -> None:
+        """SB3's ``load_replay_buffer``; a :class:`DemoReplayBuffer` of another version, env or spaces is refused.
+
+        :raises ValueError: naming what differs
+        """
+        buffer = load_from_pkl(path, self.verbose)  # the buffer's __setstate__ checks the version
+        if not isinstance(buffer, DemoReplayBuffer):
+            super().load_replay_buffer(path, truncate_last_traj)
+            return
+        saved_env = getattr(buffer, "env_id", None)
+        if saved_env is not None and self.env_id is not None and saved_env != self.env_id:
+            raise ValueError(
+                f"The replay buffer {path} holds transitions of {saved_env!r}, this model learns {self.env_id!r}: "
+                "load the buffer saved with this model's task"
+            )
+        for name in ("observation_space", "action_space"):
+            saved, own = getattr(buffer, name), getattr(self, name)
+            if saved != own:
+                raise ValueError(
+                    f"The replay buffer {path} was built for the {name} {saved}, this model has {own}: load the buffer "
+                    "saved with this model (same env, wrappers and frame_stack)"
+                )
+        self.replay_buffer = buffer
+        buffer.device = self.device
+
+    # --- simulator faults -------------------------------------------------------------------------
+    def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
+        super()._update_info_buffer(infos, dones)
+        faults = [info["sim_error"] for info in infos if info.get("sim_error")]
+        if faults:
+            # The env truncated each of these episodes (c2f_envs); the count goes to the logger.
+            self.n_sim_errors += len(faults)
+            self.logger.record("rollout/sim_errors", self.n_sim_errors)
+            if self.verbose >= 1:
+                for fault in faults:
+                    print(f"Simulator fault at step {self.num_timesteps} (episode truncated): {fault}")
+
+    def dump_logs(self) -> None:
+        if getattr(self, "n_sim_errors", 0):  # runs without faults keep their usual log columns
+            self.logger.record("rollout/sim_errors", self.n_sim_errors)
+        super().dump_logs()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import warnings
 from abc import abstractmethod
 from collections.abc import Callable
 from typing import Any
@@ -17,6 +18,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 
 from sb3_c2f.common.c2f import CoarseToFine
 from sb3_c2f.common.networks import C2FFeaturesExtractor
+from sb3_c2f.common.utils import describe_non_finite
 
 
 class C2FPolicy(BasePolicy):
@@ -45,6 +47,10 @@ class C2FPolicy(BasePolicy):
         is fused, 1.2-1.5x (CQN) and 1.7-2x (ARSQ) faster per call on this project's CPU
         (``benchmarks/arsq_cost.py``). The first call per batch size and ``deterministic``
         flag compiles (3-28 s there, ``first_call_s``); on a CPU it needs a C++ compiler.
+
+    ``predict`` rejects observations holding NaN or inf (``check_finite = "raise"``, the default) or
+    warns once and acts on them (``"warn"``, as SB3's ``VecCheckNan`` does); the algorithm sets the
+    attribute from its own ``check_finite``.
     """
 
     features_extractor: C2FFeaturesExtractor
@@ -83,6 +89,9 @@ class C2FPolicy(BasePolicy):
         self.features_dim = self.features_extractor.features_dim
         self.compile_acting = compile_acting
         self._compiled_act: Callable[[PyTorchObs, bool], th.Tensor] | None = None
+        #: ``"raise"`` or ``"warn"``: what ``predict`` does with a non-finite observation.
+        self.check_finite = "raise"
+        self._finite_warned = False
 
     @property
     def image_keys(self) -> list[str]:
@@ -105,6 +114,38 @@ class C2FPolicy(BasePolicy):
         """Map actions in ``[-1, 1]`` to the centroid of their finest cell (numpy in, numpy out)."""
         flat = th.as_tensor(np.asarray(scaled_actions, dtype=np.float32)).reshape(-1, self.action_dim)
         return self.c2f.quantize(flat).numpy().reshape(np.shape(scaled_actions))
+
+    def check_observation(self, observation: Any, caller: str = "predict") -> None:
+        """Reject (or warn once about) NaN and inf in an observation before it reaches the networks.
+
+        The networks would turn them into an ordinary-looking action; integer images are always finite.
+        """
+        if self.check_finite == "warn" and self._finite_warned:
+            return
+        problem = describe_non_finite("the observation", observation)
+        if problem is None:
+            return
+        message = (
+            f"{caller}(): {problem}; the networks would turn it into an arbitrary action. It came from the env "
+            "(or the caller): find the step with SB3's VecCheckNan(env, raise_exception=True) and fix it there "
+            "(c2f_envs envs end an unstable simulation with info['sim_error'] instead); check_finite='warn' acts "
+            "on such observations anyway, as VecCheckNan passes them on."
+        )
+        if self.check_finite != "warn":
+            raise ValueError(message)
+        self._finite_warned = True
+        warnings.warn(message)
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """SB3's ``predict``, after :meth:`check_observation`."""
+        self.check_observation(observation)
+        return super().predict(observation, state, episode_start, deterministic)
 
     def forward(self, obs: PyTorchObs, deterministic: bool = False) -> th.Tensor:
         return self._predict(obs, deterministic=deterministic)

@@ -162,7 +162,7 @@ class CQN(C2FOffPolicyAlgorithm):
         bc_loss = self._bc_loss(logits, act_idx, data.is_demo)
         loss = self.rl_coef * rl_loss + self.bc_coef * bc_loss
 
-        self._optimize(loss)
+        self._optimize(loss, {"critic_loss": rl_loss, "bc_loss": bc_loss})
         polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
         return {
             "loss": loss.detach(),
