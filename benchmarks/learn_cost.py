@@ -71,7 +71,7 @@ class Reference:
     CPU time too). Chunk costs divided by it show growth that is the model's own.
     """
 
-    def __init__(self, width: int, batch: int, n: int = 100) -> None:
+    def __init__(self, width: int, batch: int, n: int = 20) -> None:
         gen = th.Generator().manual_seed(0)
         self.net = th.nn.Sequential(
             th.nn.Linear(width, width), th.nn.ReLU(), th.nn.Linear(width, width), th.nn.ReLU(), th.nn.Linear(width, 1)
@@ -88,6 +88,11 @@ class Reference:
     def ms(self) -> float:
         """CPU ms of one reference update."""
         return cpu_ms(self.step, self.n)
+
+
+def pieces(total: int, size: int) -> list[int]:
+    """``total`` split into pieces of ``size`` (the last one shorter)."""
+    return [min(size, total - start) for start in range(0, total, size)]
 
 
 def time_parts(model: Any, env_id: str, batch: int, n: int) -> dict[str, float]:
@@ -124,11 +129,17 @@ def run(name: str, algo: str, env_id: str, demos: list, args: argparse.Namespace
     warmup_ms = cpu_ms(lambda: model.learn(args.warmup, reset_num_timesteps=False), 1) / args.warmup
     chunk_ms, wall_ms, ref_ms = [], [], []
     for i in range(args.chunks):
-        before = reference.ms()
-        start = time.perf_counter()
-        chunk_ms.append(cpu_ms(lambda: model.learn(args.chunk, reset_num_timesteps=False), 1) / args.chunk)
-        wall_ms.append((time.perf_counter() - start) / args.chunk * 1000)
-        ref_ms.append((before + reference.ms()) / 2)
+        # The chunk is learned in pieces with the reference timed between them, so that the reference
+        # samples the machine's load all through the chunk, not only at its ends.
+        learn_cpu, learn_wall, refs = 0.0, 0.0, [reference.ms()]
+        for piece in pieces(args.chunk, args.ref_every):
+            start = time.perf_counter()
+            learn_cpu += cpu_ms(lambda: model.learn(piece, reset_num_timesteps=False), 1)  # noqa: B023
+            learn_wall += time.perf_counter() - start
+            refs.append(reference.ms())
+        chunk_ms.append(learn_cpu / args.chunk)
+        wall_ms.append(learn_wall / args.chunk * 1000)
+        ref_ms.append(sum(refs) / len(refs))
         print(
             f"{name}: chunk {i + 1}/{args.chunks}: {chunk_ms[-1]:.1f} CPU ms/step ({wall_ms[-1]:.1f} wall), "
             f"reference {ref_ms[-1]:.2f} ms"
@@ -170,7 +181,8 @@ def markdown(results: dict[str, Any]) -> str:
         "model (update: `train`, predict: stochastic, one observation; env step: random actions). All costs are "
         "CPU ms of the process (one torch thread), so other jobs on the machine do not show as growth; "
         "FTZ: the final update with `torch.set_flush_denormal(True)` (subnormal floats flushed to zero). "
-        "Reference: a fixed MLP update of the same width timed before and after every chunk; its cost changes "
+        f"Reference: a fixed MLP update of the same width timed every {a['ref_every']} env steps through each "
+        "chunk; its cost changes "
         "only with the machine's load (a job on the other hyperthread slows this one's CPU time too), so "
         "chunk / reference shows the growth that is the model's own. "
         + ("Pass: raw CPU growth." if a.get("raw") else "Pass: growth relative to the reference."),
@@ -203,6 +215,7 @@ def main() -> None:
     parser.add_argument("--warmup", type=int, default=200)
     parser.add_argument("--chunk", type=int, default=400)
     parser.add_argument("--chunks", type=int, default=5)
+    parser.add_argument("--ref-every", type=int, default=50, help="env steps between reference timings")
     parser.add_argument("--parts-n", type=int, default=20, help="updates timed alone (5x as many predicts/steps)")
     parser.add_argument("--max-growth", type=float, default=1.2)
     parser.add_argument(

@@ -53,7 +53,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=DEFAULT_STEPS, help="env-step budget of every run")
     p.add_argument("--demos", type=int, default=DEFAULT_DEMOS, help="scripted demos per task (the same for all)")
     p.add_argument("--out", default=DEFAULT_OUT, help="output folder (rl-zoo3 layout plus the reports)")
-    p.add_argument("--eval-every", type=int, default=None, help="env steps between evaluations (default: steps // 10)")
+    p.add_argument("--eval-every", type=int, default=None, help="env steps between evaluations (default: steps // 6)")
     p.add_argument("--eval-episodes", type=int, default=25, help="held-out episodes per evaluation")
     p.add_argument(
         "--checkpoint-every", type=int, default=None, help="env steps between checkpoints (default: every evaluation)"
@@ -132,7 +132,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         check_algos(args.algos)
     except (ValueError, ImportError) as exc:
         raise _fail(str(exc)) from exc
-    eval_every = args.eval_every or max(1, args.steps // 10)
+    eval_every = args.eval_every or max(1, args.steps // 6)
     checkpoint_every = args.checkpoint_every or eval_every
     if min(eval_every, checkpoint_every) < 1:
         raise _fail("--eval-every and --checkpoint-every must be >= 1")
