@@ -3,9 +3,11 @@
 ``import c2f_envs`` registers the tasks with Gymnasium (``gym.make("C2F/MW-drawer-open-v3")``,
 ``gym.make("C2F/RS-Lift-v0")``) without importing MuJoCo, Meta-World or robosuite; they are imported when
 the first env is made. It also registers the simulator-free toy task ``C2F/FineReach-v0``
-(``c2f_envs.toy``).
+(``c2f_envs.toy``). :func:`make_dataset` writes graded offline datasets of the tasks (expert, noisy, mixed,
+replay) as local Minari datasets (``c2f_envs.datasets``).
 """
 
+from c2f_envs.datasets import QUALITIES, GradedDataset, dataset_episodes, make_dataset
 from c2f_envs.demos import DemoGenerationError, generate_demos
 from c2f_envs.registration import list_tasks, register_envs
 from c2f_envs.tasks import ID_PREFIX, RS_ID_PREFIX, RS_TASKS, TASKS, RobosuiteTaskSpec, TaskSpec
@@ -15,15 +17,19 @@ register_envs()
 
 __all__ = [
     "ID_PREFIX",
+    "QUALITIES",
     "RS_ID_PREFIX",
     "RS_TASKS",
     "TASKS",
     "DemoGenerationError",
+    "GradedDataset",
     "RobosuiteTaskSpec",
     "TaskSpec",
+    "dataset_episodes",
     "fine_reach_demos",
     "generate_demos",
     "list_tasks",
+    "make_dataset",
     "register_envs",
     "register_toy_envs",
 ]

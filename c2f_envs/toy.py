@@ -11,14 +11,18 @@ This is the kind of task where coarse-to-fine resolution matters (CQN paper, Tab
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from c2f_envs.episodes import Episode, EpisodeRecorder
+from c2f_envs.episodes import Episode
 from c2f_envs.registration import register_task
+
+#: The Gymnasium id of :class:`FineReachEnv`.
+FINE_REACH_ID = "C2F/FineReach-v0"
 
 
 class FineReachEnv(gym.Env):
@@ -84,36 +88,69 @@ class FineReachEnv(gym.Env):
         return np.clip(0.5 * (self._target - self._pos) / self.step_size, -1.0, 1.0).astype(np.float32)
 
 
+class FineReachPlanner:
+    """Runs the expert of :class:`FineReachEnv` in a copy of an env; the interface of the suite's planners.
+
+    :param base: the unwrapped env whose settings are copied
+    :param limit: the episode's step limit
+    """
+
+    def __init__(self, base: FineReachEnv, limit: int) -> None:
+        self.limit = limit
+        self.env = FineReachEnv(base.dim, base.step_size, base.tolerance, base.max_episode_steps)
+
+    def _run(self, seed: int, perturb: Callable[[np.ndarray], np.ndarray] | None) -> tuple[np.ndarray, bool]:
+        self.env.reset(seed=seed)
+        actions = []
+        for _ in range(self.limit):
+            action = self.env.expert_action()
+            if perturb is not None:
+                action = perturb(action)
+            _, _, terminated, _, _ = self.env.step(action)
+            actions.append(action)
+            if terminated:
+                return np.stack(actions), True
+        return np.stack(actions), False
+
+    def plan(self, seed: int) -> np.ndarray | None:
+        """The expert's actions from ``reset(seed=seed)`` if they reach the target in time, else ``None``."""
+        actions, success = self._run(seed, None)
+        return actions if success else None
+
+    def rollout(self, seed: int, perturb: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+        """The expert's actions, each passed through ``perturb`` before its step, to the limit or success."""
+        return self._run(seed, perturb)[0]
+
+    def close(self) -> None:
+        self.env.close()
+
+
 def fine_reach_demos(n_episodes: int, seed: int = 0, **env_kwargs: Any) -> list[Episode]:
-    """Successful scripted episodes of ``C2F/FineReach-v0`` (Minari layout).
+    """Successful scripted episodes of ``C2F/FineReach-v0`` (Minari layout), reset seeds ``seed``, ``seed + 1``, ...
 
     Observations are single frames whatever ``frame_stack`` says (the replay buffer stacks them).
     """
+    from c2f_envs.demos import record_episode
+
     env_kwargs.pop("frame_stack", None)
-    env = gym.make("C2F/FineReach-v0", **env_kwargs)
-    expert = env.unwrapped
-    assert isinstance(expert, FineReachEnv)
+    env = gym.make(FINE_REACH_ID, **env_kwargs)
+    assert isinstance(env.unwrapped, FineReachEnv) and env.spec is not None
+    planner = FineReachPlanner(env.unwrapped, int(env.spec.max_episode_steps or 50))
     episodes: list[Episode] = []
     ep_seed = seed
     while len(episodes) < n_episodes:
-        obs, _ = env.reset(seed=ep_seed)
-        rec = EpisodeRecorder(obs, ep_seed)
-        done = False
-        while not done:
-            action = expert.expert_action()
-            obs, reward, terminated, truncated, info = env.step(action)
-            rec.add(obs, action, float(reward), terminated, truncated, info)
-            done = terminated or truncated
-        if rec.successes[-1]:
-            episodes.append(rec.episode())
+        actions = planner.plan(ep_seed)
+        if actions is not None:
+            episodes.append(record_episode(env, ep_seed, actions))
         ep_seed += 1
+    planner.close()
     env.close()
     return episodes
 
 
 def register_toy_envs() -> None:
     """Register the toy tasks (idempotent); like every ``C2F/*`` id they take ``frame_stack=K``."""
-    register_task("C2F/FineReach-v0", "c2f_envs.toy:FineReachEnv", max_episode_steps=50)
+    register_task(FINE_REACH_ID, "c2f_envs.toy:FineReachEnv", max_episode_steps=50)
 
 
 register_toy_envs()

@@ -17,13 +17,16 @@ import pytest
 import torch as th
 import yaml
 from gymnasium import spaces
+from stable_baselines3 import SAC
 
 import c2f_envs
 import c2f_envs.toy  # noqa: F401
+from sb3_c2f import CQN
 from sb3_c2f.benchmark import algos, cli, report
 from sb3_c2f.benchmark.evaluation import load_evaluations
 from sb3_c2f.benchmark.runner import RunSpec
 from sb3_c2f.common.buffers import DemoReplayBuffer
+from sb3_c2f.common.demos import load_episodes
 from sb3_c2f.zoo import config_dir, scaled_config
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -105,6 +108,48 @@ def test_changed_settings_are_refused(tmp_path, tiny_conf):
     (spec.run_dir / "run.json").write_text(json.dumps({"status": "finished", "settings": spec.settings()}))
     with pytest.raises(SystemExit, match="other settings.*steps: 100 there, 200 now"):
         cli.main(_args(out, tiny_conf, ["sac"], 200))
+
+
+def test_dataset_offline_to_online_evaluates_after_pretraining(tmp_path, tiny_conf):
+    out = tmp_path / "bench"
+    assert cli.main(_args(out, tiny_conf, ["cqn", "sac"], 200, dataset="noisy", pretrain="50")) == 0
+    rows = [line.split(",") for line in (out / "results.csv").read_text().splitlines()[1:]]
+    assert sorted((r[1], int(r[3])) for r in rows) == [(a, t) for a in ("cqn", "sac") for t in (0, 100, 200)]
+    for algo, cls in (("cqn", CQN), ("sac", SAC)):
+        run_dir = out / algo / "C2F-FineReach-v0_1"
+        info = json.loads((run_dir / "run.json").read_text())
+        assert info["settings"]["demos"] == "C2F-FineReach-v0_noisy_2.npz" and info["settings"]["pretrain"] == 50
+        assert info["pretrain_updates"] == 50 and 0.0 <= info["offline_success"] <= 1.0
+        assert load_evaluations(run_dir / "evaluations.npz")["timesteps"].tolist() == [0, 100, 200]
+        # 50 offline updates, then one per env step (learning_starts 0, train_freq 1).
+        assert cls.load(run_dir / "C2F-FineReach-v0.zip")._n_updates == 50 + 200
+    with pytest.raises(SystemExit, match="other settings.*pretrain: 50 there, 10 now"):
+        cli.main(_args(out, tiny_conf, ["sac"], 200, dataset="noisy", pretrain="10"))
+    with pytest.raises(SystemExit, match="demos: 'C2F-FineReach-v0_noisy_2.npz' there, 'C2F-FineReach-v0_2.npz' now"):
+        cli.main(_args(out, tiny_conf, ["sac"], 200, pretrain="50"))
+
+
+def test_bad_dataset_options_give_clear_errors(tmp_path, tiny_conf, monkeypatch):
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    out = tmp_path / "bench"
+    for dataset, message in (
+        ("medium", "give a quality \\(expert, noisy, mixed, replay\\) or minari:<dataset id>"),
+        ("noisy?select=best30", "is not a selection"),
+        ("minari:c2f/finereach/noisy-v0", "not found locally"),
+    ):
+        with pytest.raises(SystemExit, match=message):
+            cli.main(_args(out, tiny_conf, ["sac"], 100, dataset=dataset))
+    with pytest.raises(SystemExit, match="--pretrain must be >= 0"):
+        cli.main(_args(out, tiny_conf, ["sac"], 100, pretrain="-1"))
+    c2f_envs.make_dataset("C2F/FineReach-v0", "noisy", 3)
+    with pytest.raises(SystemExit, match="holds one task's data"):
+        cli.check_dataset("minari:c2f/finereach/noisy-v0", ["C2F/FineReach-v0", "C2F/MW-reach-v3"])
+    with pytest.raises(SystemExit, match="recorded on C2F/FineReach-v0, not on C2F/MW-reach-v3"):
+        cli.check_dataset("minari:c2f/finereach/noisy-v0", ["C2F/MW-reach-v3"])
+    # A Minari dataset (with a selection) is copied into the run folder once, as the demo file of every run.
+    path = cli.dataset_file(out, "C2F/FineReach-v0", "minari:c2f/finereach/noisy-v0?select=top30", 99)
+    assert path.name == "C2F-FineReach-v0_minari-c2f-finereach-noisy-v0_top30.npz"
+    assert len(load_episodes(path)) == 1
 
 
 def test_resume_after_sigkill_keeps_the_eval_schedule_and_demo_store(tmp_path, tiny_conf):
@@ -245,9 +290,12 @@ def test_baselines_train_on_demo_buffer_batches(algo, tmp_path):
     # batch_size rows in all (TQC and CrossQ assume it), half of them demos.
     batch = model.replay_buffer.sample(8)
     assert len(batch.rewards) == 8 and batch.is_demo.sum() >= 4 and batch.discounts is not None
+    # The offline phase (--pretrain): train() on the demo buffer before any env step, then learn() as usual.
+    algos.pretrain(model, 3)
+    assert model._n_updates == 3 and model.num_timesteps == 0
     # Demo actions went in scaled to [-1, 1] as the policy stores its own.
     model.learn(40)
-    assert model._n_updates > 0 and model.replay_buffer.n_demo_rows >= algos.demo_rows(demos)
+    assert model._n_updates > 3 and model.replay_buffer.n_demo_rows >= algos.demo_rows(demos)
     # Checkpoint round trip as the runner does it: the demo store comes back, training goes on.
     model.save(tmp_path / "model.zip")
     model.save_replay_buffer(tmp_path / "buffer.pkl")

@@ -85,7 +85,7 @@ def test_one_episode_type_for_both_packages():
     import sb3_c2f.common.demos as demos
 
     assert demos.Episode is c2f_envs.episodes.Episode is c2f_envs.demos.Episode
-    assert demos.EpisodeRecorder is c2f_envs.episodes.EpisodeRecorder is toy.EpisodeRecorder
+    assert demos.EpisodeRecorder is c2f_envs.episodes.EpisodeRecorder is c2f_envs.demos.EpisodeRecorder
     rec = demos.EpisodeRecorder(np.zeros(2), seed=3)
     rec.add(np.ones(2), np.zeros(1), 1.0, True, False, {"is_success": True})
     ep = rec.episode()

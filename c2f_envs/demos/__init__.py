@@ -57,31 +57,67 @@ def _planning_env(base: Any, control: str) -> Any:
     return MetaWorldC2FEnv(**kwargs)
 
 
-def _expert_run(env: Any, seed: int, limit: int, expert: Callable[[np.ndarray], np.ndarray]) -> dict | None:
-    """Run the hand-space expert in an unwrapped ``ee_delta`` env; ``None`` unless it succeeds in ``limit`` steps.
+#: What a planner's ``rollout`` passes each action through before stepping (see :func:`hold_action`).
+Perturbation = Callable[[np.ndarray], np.ndarray]
 
-    :return: the ``actions`` ``[T, 4]`` and the arm's ``joints`` ``[T + 1, 7]`` along the way.
+
+def hold_action(action: np.ndarray, gripper: bool = True) -> np.ndarray:
+    """The action that holds the arm still: zero deltas, the gripper command (last dimension) of ``action`` kept.
+
+    Every arm of the suite has delta control (a zero action holds the pose) and a position-like gripper
+    command, where 0 would half-open the fingers and drop what they hold.
+
+    :param gripper: whether the last dimension is a gripper (``False``: all zeros)
+    """
+    held = np.zeros_like(action)
+    if gripper:
+        held[-1] = action[-1]
+    return held
+
+
+def _expert_run(
+    env: Any, seed: int, limit: int, expert: Callable[[np.ndarray], np.ndarray], perturb: Perturbation | None = None
+) -> dict:
+    """Run the hand-space expert closed loop in an unwrapped ``ee_delta`` env for at most ``limit`` steps.
+
+    :param perturb: applied to each of the expert's actions before the step (the expert reacts to the result)
+    :return: the ``actions`` ``[T, 4]``, the arm's ``joints`` ``[T + 1, 7]`` along the way and ``success``.
     """
     env.reset(seed=seed)
     joints = [env.joint_positions]
     actions = []
-    for _ in range(limit):
-        action = np.clip(expert(env.expert_observation()), -1.0, 1.0).astype(np.float32)
-        _, _, terminated, _, _ = env.step(action)
-        actions.append(action)
-        joints.append(env.joint_positions)
-        if terminated:
-            return {"actions": np.stack(actions), "joints": np.stack(joints)}
-    return None
+    terminated = False
+    with warnings.catch_warnings():
+        # Meta-World's policies warn whenever their P-controller output exceeds the [-1, 1] box.
+        warnings.filterwarnings("ignore", message="Constant\\(s\\) may be too high")
+        for _ in range(limit):
+            action = np.clip(expert(env.expert_observation()), -1.0, 1.0).astype(np.float32)
+            if perturb is not None:
+                action = perturb(action)
+            _, _, terminated, truncated, _ = env.step(action)
+            actions.append(action)
+            joints.append(env.joint_positions)
+            if terminated or truncated:  # truncated: a simulator fault, the env needs a reset
+                break
+    return {"actions": np.stack(actions), "joints": np.stack(joints), "success": bool(terminated)}
 
 
-def _joint_replay(env: Any, seed: int, limit: int, reference: dict, lookahead: int, gain: float) -> np.ndarray | None:
+def _joint_replay(
+    env: Any,
+    seed: int,
+    limit: int,
+    reference: dict,
+    lookahead: int,
+    gain: float,
+    perturb: Perturbation | None = None,
+) -> tuple[np.ndarray, bool]:
     """Track the reference joint trajectory with joint-target deltas in an unwrapped ``joint_delta`` env.
 
     The target of step ``t`` is the reference ``lookahead`` steps past ``t + 1`` plus an integral of the
     tracking error; past the end of the reference it holds the last pose and gripper command.
 
-    :return: the actions ``[T, 8]`` if the replay succeeds within ``limit`` steps, else ``None``.
+    :param perturb: applied to each action before the step (the tracking corrects what it did)
+    :return: the actions ``[T, 8]`` (at most ``limit``) and whether the task succeeded.
     """
     joints, grips = reference["joints"], reference["actions"][:, -1]
     env.reset(seed=seed)
@@ -91,12 +127,14 @@ def _joint_replay(env: Any, seed: int, limit: int, reference: dict, lookahead: i
         goal = joints[min(t + 1 + lookahead, len(joints) - 1)] + correction
         delta = np.clip((goal - env.joint_targets) / env.max_joint_delta, -1.0, 1.0)
         action = np.append(delta, grips[min(t, len(grips) - 1)]).astype(np.float32)
-        _, _, terminated, _, _ = env.step(action)
+        if perturb is not None:
+            action = perturb(action)
+        _, _, terminated, truncated, _ = env.step(action)
         actions.append(action)
-        if terminated:
-            return np.stack(actions)
+        if terminated or truncated:
+            return np.stack(actions), bool(terminated)
         correction += gain * (joints[min(t + 1, len(joints) - 1)] - env.joint_positions)
-    return None
+    return np.stack(actions), False
 
 
 class ScriptedPlanner:
@@ -109,21 +147,40 @@ class ScriptedPlanner:
         self._ee = _planning_env(base, "ee_delta")
         self._joint = _planning_env(base, "joint_delta") if base.control == "joint_delta" else None
 
-    def plan(self, seed: int) -> np.ndarray | None:
-        """Actions that solve the task from ``reset(seed=seed)`` in the env's control mode, or ``None``."""
-        with warnings.catch_warnings():
-            # Meta-World's policies warn whenever their P-controller output exceeds the [-1, 1] box.
-            warnings.filterwarnings("ignore", message="Constant\\(s\\) may be too high")
-            reference = _expert_run(self._ee, seed, self.limit, self.expert)
-        if reference is None or self._joint is None:
-            return None if reference is None else reference["actions"]
+    def _replay(self, seed: int, reference: dict) -> tuple[tuple[int, float], np.ndarray] | None:
+        """The first replay setting whose joint-delta replay of ``reference`` succeeds in time, with its actions."""
+        assert self._joint is not None
         n_ref = len(reference["actions"])
         limit = min(self.limit, n_ref + max(REPLAY_MIN_EXTRA, int(REPLAY_EXTRA * n_ref)))
-        for lookahead, gain in REPLAY_VARIANTS:
-            actions = _joint_replay(self._joint, seed, limit, reference, lookahead, gain)
-            if actions is not None:
-                return actions
+        for variant in REPLAY_VARIANTS:
+            actions, success = _joint_replay(self._joint, seed, limit, reference, *variant)
+            if success:
+                return variant, actions
         return None
+
+    def plan(self, seed: int) -> np.ndarray | None:
+        """Actions that solve the task from ``reset(seed=seed)`` in the env's control mode, or ``None``."""
+        reference = _expert_run(self._ee, seed, self.limit, self.expert)
+        if not reference["success"]:
+            return None
+        if self._joint is None:
+            return reference["actions"]
+        found = self._replay(seed, reference)
+        return None if found is None else found[1]
+
+    def rollout(self, seed: int, perturb: Perturbation) -> np.ndarray:
+        """The expert's actions from ``reset(seed=seed)``, each passed through ``perturb`` before its step.
+
+        The expert acts closed loop on what the perturbed actions did, to the time limit or the end of
+        the episode, successful or not. Joint-delta control tracks the clean hand-space expert's joint
+        trajectory with the replay setting :meth:`plan` would use (the first one when none succeeds).
+        """
+        if self._joint is None:
+            return _expert_run(self._ee, seed, self.limit, self.expert, perturb)["actions"]
+        reference = _expert_run(self._ee, seed, self.limit, self.expert)
+        found = self._replay(seed, reference) if reference["success"] else None
+        variant = REPLAY_VARIANTS[0] if found is None else found[0]
+        return _joint_replay(self._joint, seed, self.limit, reference, *variant, perturb)[0]
 
     def close(self) -> None:
         self._ee.close()
@@ -154,13 +211,17 @@ def _time_limit(env: gym.Env) -> int:
 
 
 def _planner(env_id: str, base: Any, limit: int) -> Any:
-    """The scripted planner of ``env_id``'s suite (both have ``plan(seed)`` and ``close()``)."""
+    """The scripted planner of ``env_id``'s suite (each has ``plan(seed)``, ``rollout(seed, perturb)``, ``close()``)."""
     from c2f_envs.tasks import RS_TASKS
 
     if env_id in RS_TASKS:
         from c2f_envs.demos.robosuite import RobosuitePlanner
 
         return RobosuitePlanner(base, limit)
+    from c2f_envs.toy import FINE_REACH_ID, FineReachPlanner
+
+    if env_id == FINE_REACH_ID:
+        return FineReachPlanner(base, limit)
     return ScriptedPlanner(base, limit)
 
 

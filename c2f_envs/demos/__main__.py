@@ -38,37 +38,18 @@ def _expert_name(env_id: str) -> str:
 
 def write_minari(out: Path, dataset_id: str, env_id: str, episodes: list[Episode], make_kwargs: dict) -> Path:
     """Write ``episodes`` as the Minari dataset ``dataset_id`` under ``out`` (needs ``minari[hdf5]``)."""
-    import gymnasium as gym
-    import minari
-    from minari.data_collector import EpisodeBuffer
+    from c2f_envs.datasets import write_minari as write
 
     os.environ["MINARI_DATASETS_PATH"] = str(out.resolve())  # minari joins relative paths twice
-    env = gym.make(env_id, **make_kwargs)
-    buffer = [
-        EpisodeBuffer(
-            id=i,
-            seed=ep["seed"],
-            observations=ep["observations"],
-            actions=ep["actions"],
-            rewards=list(ep["rewards"]),
-            terminations=list(ep["terminations"]),
-            truncations=list(ep["truncations"]),
-            infos=ep.get("infos"),
-        )
-        for i, ep in enumerate(episodes)
-    ]
-    try:
-        minari.create_dataset_from_buffers(
-            dataset_id=dataset_id,
-            buffer=buffer,
-            env=env,
-            algorithm_name=f"{_expert_name(env_id)} (c2f_envs.generate_demos)",
-            description=f"{len(episodes)} successful scripted episodes of {env_id}; reset seeds "
-            f"{[ep['seed'] for ep in episodes]}, options {make_kwargs}",
-        )
-    finally:
-        env.close()
-    return out / dataset_id
+    return write(
+        dataset_id,
+        env_id,
+        episodes,
+        make_kwargs,
+        algorithm_name=f"{_expert_name(env_id)} (c2f_envs.generate_demos)",
+        description=f"{len(episodes)} successful scripted episodes of {env_id}; reset seeds "
+        f"{[ep['seed'] for ep in episodes]}, options {make_kwargs}",
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

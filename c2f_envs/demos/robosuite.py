@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from c2f_envs.demos import Perturbation, hold_action
+
 #: Grip-site rotation with the gripper pointing straight down at yaw 0 (columns: site x, y, z in the
 #: world): the Panda's start pose in robosuite, with the fingers closing along the world y axis.
 _R_DOWN = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
@@ -473,19 +475,49 @@ class RobosuitePlanner:
         self.env = RobosuiteC2FEnv(**{**base.init_kwargs, "obs": "state", "render_mode": None})
         self.arm = Arm(self.env)
 
-    def plan(self, seed: int) -> np.ndarray | None:
-        """Actions that solve the task from ``reset(seed=seed)`` in the env's control mode, or ``None``."""
+    def _run(self, seed: int, perturb: Perturbation | None) -> tuple[np.ndarray, bool]:
+        """The expert's actions from ``reset(seed=seed)``, each through ``perturb`` (if any) before its step.
+
+        Without ``perturb`` the run stops when the expert's phases end; with it, the expert holds still
+        from then on (:func:`~c2f_envs.demos.hold_action`) up to the time limit.
+
+        :return: the actions and whether the task succeeded
+        """
         self.env.reset(seed=seed)
         self.arm.reset()
-        actions = []
-        for action in self.expert(self.env, self.arm):
-            _, _, terminated, _, _ = self.env.step(action)
+        actions: list[np.ndarray] = []
+        expert = self.expert(self.env, self.arm)
+        last = None
+        while len(actions) < self.limit:
+            action = next(expert, None)
+            if action is None:
+                if perturb is None or last is None:
+                    break
+                action = hold_action(last)
+            last = action
+            if perturb is not None:
+                action = perturb(action)
+            _, _, terminated, truncated, _ = self.env.step(action)
             actions.append(action)
-            if terminated:
-                return np.stack(actions)
-            if len(actions) >= self.limit:
-                return None
-        return None
+            if terminated or truncated:
+                return np.stack(actions), bool(terminated)
+        if not actions:  # the expert had nothing to do
+            space: Any = self.env.action_space
+            return np.zeros((0, *space.shape), np.float32), False
+        return np.stack(actions), False
+
+    def plan(self, seed: int) -> np.ndarray | None:
+        """Actions that solve the task from ``reset(seed=seed)`` in the env's control mode, or ``None``."""
+        actions, success = self._run(seed, None)
+        return actions if success else None
+
+    def rollout(self, seed: int, perturb: Perturbation) -> np.ndarray:
+        """The expert's actions from ``reset(seed=seed)``, each passed through ``perturb`` before its step.
+
+        The phases re-plan from the simulator's state every step, so the expert reacts to what the
+        perturbed actions did; the run goes on to the time limit or the end of the episode.
+        """
+        return self._run(seed, perturb)[0]
 
     def close(self) -> None:
         self.env.close()

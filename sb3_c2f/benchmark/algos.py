@@ -42,7 +42,7 @@ import yaml
 from gymnasium import spaces
 from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
-from stable_baselines3.common.utils import LinearSchedule
+from stable_baselines3.common.utils import LinearSchedule, configure_logger
 
 from sb3_c2f.common.buffers import DemoDictReplayBuffer, DemoReplayBuffer
 from sb3_c2f.common.demos import Episode, check_actions, episode_length, match_observations
@@ -321,6 +321,27 @@ def build_model(
         if n != len(demos):
             warnings.warn(f"Only {n} of {len(demos)} demos are successful episodes; the others are online data only")
     return model
+
+
+def pretrain(model: OffPolicyAlgorithm, n_updates: int) -> None:
+    """``n_updates`` updates on what the replay buffer holds, before any interaction (the offline phase).
+
+    CQN and ARSQ run their own ``pretrain`` (demo store and online store, BC on demo rows). The SB3
+    baselines run their ``train()`` on the same data: the 50/50 batches of their demo buffer (successful
+    episodes in the demo half, every episode in the online store), with the logger that ``learn()`` would
+    set up (``train()`` records to it).
+    """
+    if n_updates < 1:
+        raise ValueError(f"pretrain needs a positive number of updates, got {n_updates}")
+    own = getattr(model, "pretrain", None)
+    if own is not None:
+        own(n_updates)
+        return
+    if model.replay_buffer is None or model.replay_buffer.size() == 0:
+        raise RuntimeError(f"{type(model).__name__} has no data to pretrain on: fill its demo store first")
+    if getattr(model, "_logger", None) is None:
+        model._logger = configure_logger(model.verbose, model.tensorboard_log, "pretrain", True)
+    model.train(gradient_steps=n_updates, batch_size=model.batch_size)
 
 
 def load_model(algo: str, path: str | Path, env: Any, device: str = "auto") -> OffPolicyAlgorithm:

@@ -7,6 +7,8 @@ tasks, the same 10 scripted demos, one seed (about 15 minutes on 2 CPU cores). E
     python -m sb3_c2f.benchmark --tasks C2F/MW-drawer-open-v3 C2F/MW-button-press-v3 \\
         --algos cqn arsq sac td3 --seeds 0 1 --steps 20000 --demos 10 --out runs/bench
     python -m sb3_c2f.benchmark --out runs/bench --report-only          # rewrite the reports
+    python -m sb3_c2f.benchmark --tasks C2F/MW-drawer-open-v3 --algos cqn arsq sac \
+        --dataset noisy --demos 100 --pretrain 5000 --out runs/noisy   # offline-to-online on a dataset
     python -m sb3_c2f.benchmark ... --backend ray --ray-address auto    # on a Ray cluster
 
 Running the same command again resumes unfinished runs from their last checkpoint and skips
@@ -51,7 +53,22 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--algos", nargs="+", default=list(DEFAULT_ALGOS), help=f"any of {', '.join(ALGOS)}")
     p.add_argument("--seeds", nargs="+", type=int, default=list(DEFAULT_SEEDS))
     p.add_argument("--steps", type=int, default=DEFAULT_STEPS, help="env-step budget of every run")
-    p.add_argument("--demos", type=int, default=DEFAULT_DEMOS, help="scripted demos per task (the same for all)")
+    p.add_argument(
+        "--demos",
+        type=int,
+        default=DEFAULT_DEMOS,
+        help="scripted demos (or --dataset episodes) per task, the same for all",
+    )
+    p.add_argument(
+        "--dataset",
+        default=None,
+        help="train on a graded dataset instead of the demos: a quality (expert, noisy, mixed, replay: "
+        "c2f_envs.make_dataset of each task, --demos episodes) or minari:<id> (one task); either may end with "
+        "?select=top30|middle30|bottom30 (the share by return)",
+    )
+    p.add_argument(
+        "--pretrain", type=int, default=0, help="updates on the demos/dataset before the first env step (default 0)"
+    )
     p.add_argument("--out", default=DEFAULT_OUT, help="output folder (rl-zoo3 layout plus the reports)")
     p.add_argument("--eval-every", type=int, default=None, help="env steps between evaluations (default: steps // 10)")
     p.add_argument("--eval-episodes", type=int, default=25, help="held-out episodes per evaluation")
@@ -118,6 +135,57 @@ def demo_file(out: Path, env_id: str, n: int) -> Path:
     return path
 
 
+def dataset_file(out: Path, env_id: str, source: str, n: int) -> Path:
+    """The ``--dataset`` episodes of a task, once, in ``<out>/demos/`` (reused on resume; its name is a setting).
+
+    :param source: a quality of :func:`c2f_envs.make_dataset` (``n`` episodes, reset seeds from 0) or
+        ``minari:<id>`` (the dataset's own episodes), optionally with ``?select=...``
+    """
+    from c2f_envs.datasets import dataset_episodes
+    from sb3_c2f.benchmark.runner import env_dir_name
+    from sb3_c2f.common.demos import resolve_demonstrations, save_episodes, select_episodes, split_source
+
+    base, select = split_source(source)
+    tag = f"_{select}" if select else ""
+    if base.startswith("minari:"):
+        path = out / "demos" / f"{env_dir_name(env_id)}_minari-{base[len('minari:') :].replace('/', '-')}{tag}.npz"
+        if not path.exists():
+            save_episodes(path, resolve_demonstrations(source))
+        return path
+    path = out / "demos" / f"{env_dir_name(env_id)}_{base}{tag}_{n}.npz"
+    if not path.exists():
+        episodes = dataset_episodes(env_id, base, n, seed=0)
+        save_episodes(path, episodes if select is None else select_episodes(episodes, select))
+    return path
+
+
+def check_dataset(source: str, tasks: Sequence[str]) -> None:
+    """Refuse a ``--dataset`` that is neither a quality nor ``minari:<id>``, or a Minari dataset of another task."""
+    from c2f_envs.datasets import QUALITIES
+    from sb3_c2f.common.demos import parse_select, split_source
+
+    try:
+        base, select = split_source(source)
+        if select is not None:
+            parse_select(select)
+    except ValueError as exc:
+        raise _fail(f"--dataset {source}: {exc}") from exc
+    if not base.startswith("minari:"):
+        if base not in QUALITIES:
+            raise _fail(f"--dataset {source}: give a quality ({', '.join(QUALITIES)}) or minari:<dataset id>")
+        return
+    if len(tasks) != 1:
+        raise _fail(f"--dataset {source} holds one task's data: run it with one task, or give a quality")
+    try:
+        import minari
+
+        env_spec = minari.load_dataset(base[len("minari:") :]).env_spec
+    except (ImportError, FileNotFoundError, ValueError) as exc:
+        raise _fail(f"--dataset {source}: {exc}") from exc
+    if env_spec is not None and env_spec.id != tasks[0]:
+        raise _fail(f"--dataset {source} was recorded on {env_spec.id}, not on {tasks[0]}")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = parser().parse_args(argv)
     from sb3_c2f.benchmark.algos import check_algos
@@ -126,8 +194,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     for name in ("steps", "demos", "eval_episodes", "bootstrap_reps"):
         if getattr(args, name) < 1:
             raise _fail(f"--{name.replace('_', '-')} must be >= 1")
+    if args.pretrain < 0:
+        raise _fail("--pretrain must be >= 0")
     check_extras(args.backend)
     check_tasks(args.tasks)
+    if args.dataset is not None:
+        check_dataset(args.dataset, args.tasks)
     try:
         check_algos(args.algos)
     except (ValueError, ImportError) as exc:
@@ -154,6 +226,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 args.conf_dir,
                 threads,
                 args.device,
+                args.pretrain,
             )  # fmt: skip
             for task in args.tasks
             for algo in args.algos
@@ -166,8 +239,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     demos = {}
     for task in args.tasks:
-        print(f"demos: {task} ({args.demos} scripted episodes) ...", flush=True)
-        demos[task] = demo_file(out, task, args.demos)
+        if args.dataset is None:
+            print(f"demos: {task} ({args.demos} scripted episodes) ...", flush=True)
+            demos[task] = demo_file(out, task, args.demos)
+        else:
+            size = "" if args.dataset.startswith("minari:") else f", {args.demos} episodes"
+            print(f"dataset: {task} ({args.dataset}{size}) ...", flush=True)
+            demos[task] = dataset_file(out, task, args.dataset, args.demos)
     specs = grid(demos)
     return run_grid(specs, args, out)
 

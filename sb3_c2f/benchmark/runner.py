@@ -13,10 +13,13 @@ A run lives in ``<out>/<algo>/<EnvName>_<seed + 1>/`` (rl-zoo3's layout; zoo run
     checkpoint/<steps>/      model.zip and replay_buffer.pkl (demo store included)
 
 Evaluations happen at the first rollout boundary at or after every ``eval_every`` env steps
-(after that step's update) and at the end. Checkpoints are taken right after an evaluation, at the
-first one at or after each multiple of ``checkpoint_every``, and hold the evaluation history up to
-that point. Each file is written atomically and ``latest.json`` is written last, so a kill at any
-moment leaves the previous checkpoint usable. A resumed run restarts from it, drops what was
+(after that step's update) and at the end. With ``pretrain`` (``--pretrain N``) a fresh run first
+makes ``N`` updates on the demo file's data (the offline phase of an offline-to-online run), is
+evaluated at step 0 (its offline success) and checkpointed, then learns online. Checkpoints are
+taken right after an evaluation, at the first one at or after each multiple of
+``checkpoint_every``, and hold the evaluation history up to that point. Each file is written
+atomically and ``latest.json`` is written last, so a kill at any moment leaves the previous
+checkpoint usable. A resumed run restarts from it, drops what was
 recorded after it (evaluations, monitor rows) and redoes those steps on the same schedule.
 ``latest.json`` names the sb3-c2f version and the task that wrote it: another version, or a
 checkpoint of another task, is refused with a clear error instead of being misread.
@@ -58,11 +61,14 @@ class RunSpec:
     :param eval_every: env steps between evaluations
     :param eval_episodes: episodes per evaluation
     :param checkpoint_every: env steps between checkpoints (taken right after an evaluation)
-    :param demos_path: demo file (:func:`sb3_c2f.save_episodes`), the same for every algorithm and seed
+    :param demos_path: demo file (:func:`sb3_c2f.save_episodes`), the same for every algorithm and seed: the
+        scripted demos, or a dataset (``--dataset``)
     :param out: output folder of the grid
     :param conf_dir: folder of the ``<algo>.yml`` files (default: the packaged ``zoo_configs``)
     :param threads: torch threads of the process running it
     :param device: torch device
+    :param pretrain: updates on the demo file's data before the first env step (the offline phase), followed
+        by the evaluation at step 0; 0: none
     """
 
     task: str
@@ -77,6 +83,7 @@ class RunSpec:
     conf_dir: str | None = None
     threads: int = 1
     device: str = "auto"
+    pretrain: int = 0
 
     @property
     def name(self) -> str:
@@ -87,8 +94,9 @@ class RunSpec:
         return Path(self.out) / self.algo / f"{env_dir_name(self.task)}_{self.seed + 1}"
 
     def settings(self) -> dict[str, Any]:
-        """What must match for an existing run folder to be resumed or reused."""
-        return {
+        """What must match for an existing run folder to be resumed or reused (the demo file's name names
+        the dataset: ``<Env>_<n>.npz`` for demos, ``<Env>_<quality>_<n>.npz`` for datasets)."""
+        settings: dict[str, Any] = {
             "task": self.task,
             "algo": self.algo,
             "seed": self.seed,
@@ -97,6 +105,9 @@ class RunSpec:
             "eval_episodes": self.eval_episodes,
             "demos": Path(self.demos_path).name,
         }
+        if self.pretrain:  # only when set: run folders of earlier versions (no pretraining) stay compatible
+            settings["pretrain"] = self.pretrain
+        return settings
 
 
 # --- small file helpers ------------------------------------------------------------------------
@@ -196,9 +207,18 @@ class _Run:
         t = int(model.num_timesteps)
         if t <= self.history.last_timesteps or (t < self.next_eval() and not final):
             return
+        self.clock.lap_train()
+        self.evaluate(model)
+        c = self.spec.checkpoint_every
+        if t < self.spec.steps and t // c > self.last_ckpt // c:
+            self.checkpoint(model)
+        self.clock.lap_other()
+
+    def evaluate(self, model: Any) -> None:
+        """Evaluate the model now and record the point (the time since the last lap counts as evaluation)."""
         from sb3_c2f.benchmark.evaluation import EvalResult, evaluate_policy
 
-        self.clock.lap_train()
+        t = int(model.num_timesteps)
         returns, lengths, successes = evaluate_policy(model, self.eval_env, self.spec.eval_episodes)
         self.clock.lap_eval()
         self.history.add(
@@ -214,9 +234,19 @@ class _Run:
         )
         self.history.save_npz(self.dir / "evaluations.npz")
         self.write_progress(t, force=True)
-        c = self.spec.checkpoint_every
-        if t < self.spec.steps and t // c > self.last_ckpt // c:
-            self.checkpoint(model)
+
+    def pretrain(self, model: Any) -> None:
+        """The offline phase: ``spec.pretrain`` updates, the step-0 evaluation (offline success), a checkpoint.
+
+        The checkpoint lets a resumed run skip the pretraining; the schedule is unchanged (the next
+        evaluation is at ``eval_every``).
+        """
+        from sb3_c2f.benchmark import algos
+
+        algos.pretrain(model, self.spec.pretrain)
+        self.clock.lap_train()
+        self.evaluate(model)
+        self.checkpoint(model)
         self.clock.lap_other()
 
     def checkpoint(self, model: Any) -> None:
@@ -377,6 +407,8 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
                 run.at_boundary(self.model)
 
         run.clock.mark()
+        if state is None and spec.pretrain:
+            run.pretrain(model)
         start_t = int(model.num_timesteps)
         run.start_segment(start_t)
         run.write_progress(start_t, force=True)
@@ -407,6 +439,9 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
             "n_demo_episodes": len(demos),
             "resumed": run.resumed,
         }
+        if spec.pretrain:
+            result["pretrain_updates"] = spec.pretrain
+            result["offline_success"] = run.history.points[0].success_rate
         write_json(run_dir / "run.json", result)
         run.write_progress(int(model.num_timesteps), status="finished", force=True)
         shutil.rmtree(run.ckpt_dir, ignore_errors=True)

@@ -10,12 +10,14 @@ An episode (:class:`Episode`, defined in :mod:`c2f_envs.episodes` and re-exporte
 
 The project's own on-disk format is one compressed ``.npz`` per dataset, written
 atomically (:func:`save_episodes` / :func:`load_episodes`). Minari datasets are read by
-:func:`load_minari` when the optional ``datasets`` extra is installed.
+:func:`load_minari` when the optional ``datasets`` extra is installed; :func:`select_episodes` keeps
+the top, middle or bottom share of a dataset by return.
 """
 
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, cast
@@ -37,8 +39,11 @@ __all__ = [
     "load_episodes",
     "load_minari",
     "match_observations",
+    "parse_select",
     "resolve_demonstrations",
     "save_episodes",
+    "select_episodes",
+    "split_source",
     "validate_episode",
 ]
 
@@ -227,8 +232,51 @@ def load_episodes(path: str | os.PathLike) -> list[Episode]:
     return cast(list[Episode], episodes)
 
 
-def load_minari(dataset_id: str) -> list[Episode]:
-    """Episodes of a local Minari dataset (needs the ``datasets`` extra)."""
+#: ``select=`` values: ``top``, ``middle`` or ``bottom`` and a percentage, e.g. ``"top30"``.
+_SELECT_RE = re.compile(r"(top|middle|bottom)(\d+)")
+
+
+def parse_select(select: str) -> tuple[str, int]:
+    """``"top30"`` -> ``("top", 30)``; a ``ValueError`` naming the accepted forms for anything else."""
+    match = _SELECT_RE.fullmatch(select) if isinstance(select, str) else None
+    if match is None or not 1 <= int(match.group(2)) <= 100:
+        raise ValueError(
+            f"select={select!r} is not a selection: use 'top<P>', 'middle<P>' or 'bottom<P>' with a percentage "
+            "P from 1 to 100, e.g. 'top30'"
+        )
+    return match.group(1), int(match.group(2))
+
+
+def select_episodes(episodes: Sequence[Episode], select: str) -> list[Episode]:
+    """The top, middle or bottom ``P`` percent of ``episodes`` by return, as in the ARSQ paper's appendix.
+
+    Episodes are ranked by return (the sum of their rewards), higher first; ties, common with sparse
+    rewards (every success of the suite returns 1), go to the shorter episode, then to the earlier one.
+    ``round(P / 100 * n)`` episodes (half up, at least one) are kept: the best ranks for ``top``, the
+    worst for ``bottom``, and for ``middle`` those centred in the ranking (when the episodes left out
+    do not split evenly, the extra one is left out below). They are returned in dataset order.
+
+    :param select: ``"top30"``, ``"middle30"``, ``"bottom30"`` (any percentage from 1 to 100)
+    :raises ValueError: for another ``select`` or no episodes
+    """
+    part, percent = parse_select(select)
+    if not episodes:
+        raise ValueError(f"select={select!r}: there are no episodes to select from")
+    n = len(episodes)
+    # Best first: higher return, then shorter, then earlier.
+    ranked = sorted(range(n), key=lambda i: (-float(np.sum(episodes[i]["rewards"])), episode_length(episodes[i]), i))
+    k = max(1, int(percent * n / 100 + 0.5))
+    start = {"top": 0, "middle": (n - k) // 2, "bottom": n - k}[part]
+    return [episodes[i] for i in sorted(ranked[start : start + k])]
+
+
+def load_minari(dataset_id: str, select: str | None = None) -> list[Episode]:
+    """Episodes of a local Minari dataset (needs the ``datasets`` extra), with their reset seeds.
+
+    :param dataset_id: e.g. ``"c2f/mw-drawer-open/noisy-v0"`` (see :func:`c2f_envs.make_dataset`); Minari looks
+        in ``MINARI_DATASETS_PATH`` (default ``~/.minari/datasets``)
+    :param select: keep the top, middle or bottom share by return, e.g. ``"top30"`` (:func:`select_episodes`)
+    """
     try:
         import minari
     except ImportError as exc:  # pragma: no cover - optional extra
@@ -236,8 +284,10 @@ def load_minari(dataset_id: str) -> list[Episode]:
             f"Loading the Minari dataset {dataset_id!r} needs minari: pip install 'sb3-c2f[datasets]'"
         ) from exc
     dataset = minari.load_dataset(dataset_id)
+    metadata = dataset.storage.get_episode_metadata(dataset.episode_indices)
     episodes: list[Episode] = []
-    for ep in dataset.iterate_episodes():
+    for ep, meta in zip(dataset.iterate_episodes(), metadata, strict=True):
+        seed = meta.get("seed")
         episodes.append(
             {
                 "observations": ep.observations,
@@ -246,25 +296,41 @@ def load_minari(dataset_id: str) -> list[Episode]:
                 "terminations": ep.terminations,
                 "truncations": ep.truncations,
                 "infos": ep.infos if isinstance(ep.infos, dict) else {},
-                "seed": None,
+                "seed": None if seed is None else int(seed),
             }
         )
-    return episodes
+    return episodes if select is None else select_episodes(episodes, select)
+
+
+def split_source(text: str) -> tuple[str, str | None]:
+    """Split ``"<source>?select=<selection>"`` into the source and the selection (``None`` without one)."""
+    source, sep, query = text.partition("?")
+    if not sep:
+        return text, None
+    key, eq, value = query.partition("=")
+    if key != "select" or not eq:
+        raise ValueError(
+            f"{text!r}: the only option after '?' is select, e.g. 'minari:c2f/mw-drawer-open/noisy-v0?select=top30'"
+        )
+    return source, value
 
 
 def resolve_demonstrations(source: DemoSource | None) -> list[Episode]:
     """Turn a ``demonstrations=`` argument into a list of episodes.
 
     :param source: a list of episode dicts, a path to a file from :func:`save_episodes`,
-        or ``"minari:<dataset_id>"`` for a Minari dataset
+        or ``"minari:<dataset_id>"`` for a Minari dataset; a string may end with ``?select=top30``
+        (or ``middle30``, ``bottom30``, any percentage) to keep that share of the episodes by return
+        (:func:`select_episodes`)
     """
     if source is None:
         return []
     if isinstance(source, str | os.PathLike):
-        text = os.fspath(source)
+        text, select = split_source(os.fspath(source))
         if text.startswith("minari:"):
-            return load_minari(text[len("minari:") :])
-        return load_episodes(text)
+            return load_minari(text[len("minari:") :], select)
+        episodes = load_episodes(text)
+        return episodes if select is None else select_episodes(episodes, select)
     if isinstance(source, Mapping):
         raise TypeError("demonstrations must be a list of episode dicts (or a path), not a single dict")
     episodes = list(source) if isinstance(source, Iterable) else None
