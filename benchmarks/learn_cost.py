@@ -234,8 +234,17 @@ def main() -> None:
         "loadavg_start": os.getloadavg(),
         "runs": {},
     }
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+
+    def write() -> None:  # after every run, so that a long run's results are not lost with a later one
+        results["loadavg_end"] = os.getloadavg()
+        out.with_suffix(".json").write_text(json.dumps(results, indent=2, default=float))
+        out.with_suffix(".md").write_text(markdown(results))
+
     for algo in args.algos:
         results["runs"][algo] = run(algo, algo, args.env, demos, args)
+        write()
     if args.plain_logsumexp:
         fixed = arsq_policies.floored_logsumexp
         arsq_policies.floored_logsumexp = th.logsumexp  # type: ignore[assignment]
@@ -243,11 +252,7 @@ def main() -> None:
             results["runs"]["arsq, plain logsumexp (before the fix)"] = run("arsq-plain", "arsq", args.env, demos, args)
         finally:
             arsq_policies.floored_logsumexp = fixed
-    results["loadavg_end"] = os.getloadavg()
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.with_suffix(".json").write_text(json.dumps(results, indent=2, default=float))
-    out.with_suffix(".md").write_text(markdown(results))
+        write()
     print(markdown(results))
     failed = [name for name, r in results["runs"].items() if r["passes"] is False and "before" not in name]
     verdict = f"FAILED: {failed}" if failed else "all flat"
