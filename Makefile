@@ -11,7 +11,7 @@ $(STAMP): setup.cfg setup.py pyproject.toml Makefile
 	$(PY) -m pip install -q --upgrade pip
 	# torch first: the pinned CPU build is on disk; any other version downloads several GB.
 	$(PY) -m pip install -q torch==2.13.0
-	$(PY) -m pip install -q -e ".[envs,robosuite,zoo,datasets,benchmark,distributed,dev]"
+	$(PY) -m pip install -q -e ".[envs,robosuite,zoo,datasets,benchmark,notebooks,distributed,dev]"
 	touch $(STAMP)
 
 setup: $(STAMP)

@@ -249,6 +249,24 @@ def test_steps_to_80_percent_uses_the_mean_over_seeds():
     assert rows[0]["to80"] == 300 and rows[0]["train_per_1k"] == pytest.approx(100.0)
 
 
+def test_report_figures_are_returned_for_notebooks():
+    runs = [_run_data(0, [0.0, 0.5, 1.0]), _run_data(1, [0.0, 0.5, 0.5]), _run_data(0, [0.2, 0.4, 0.6], "other")]
+    curves = report.curves_figure(runs)
+    assert [ax.get_title() for ax in curves.axes] == ["C2F/FineReach-v0", "other"]
+    aggregate = report.aggregate_figure(runs, reps=50)
+    assert aggregate is not None and len(aggregate.axes[0].lines) == 1  # one algorithm
+    assert report.aggregate_figure([], reps=50) is None
+
+
+def test_write_configs_puts_overrides_on_the_packaged_entries(tmp_path):
+    tasks = [TASK, "C2F/MW-drawer-open-v3"]
+    conf = algos.write_configs(tmp_path / "conf", ["cqn", "sac"], tasks, {"batch_size": 16})
+    assert sorted(p.name for p in conf.iterdir()) == ["cqn.yml", "sac.yml"]
+    for algo in ("cqn", "sac"):
+        for task in tasks:
+            assert algos.load_hyperparams(algo, task, conf) == {**algos.load_hyperparams(algo, task), "batch_size": 16}
+
+
 def test_bad_input_gives_clear_errors(tmp_path):
     with pytest.raises(SystemExit, match="Unknown algorithm.*choose from cqn, arsq, sac, td3, tqc, crossq"):
         cli.main(["--algos", "ppo", "--out", str(tmp_path)])

@@ -1,29 +1,142 @@
-"""The notebooks run as shipped (slow: they train for real)."""
+"""The notebooks run through a real Jupyter kernel at the smoke budget, and produce their figures and results.
+
+Each notebook is executed with nbclient in a fresh ipykernel of this interpreter (a kernel spec written for
+``sys.executable``, so no other Python's ``python3`` kernel is picked up), with ``C2F_NOTEBOOK_SMOKE=1``, the
+repository as the kernel's working directory and first on ``PYTHONPATH``, and its outputs under ``tmp_path``.
+Each notebook ends with a cell that prints one JSON line of its key results, which the checks below read.
+"""
+
+from __future__ import annotations
 
 import json
+import os
+import sys
+import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
-NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("*.ipynb"))
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
-def test_notebook_runs(path):
-    cells = json.loads(path.read_text())["cells"]
-    namespace: dict = {}
-    for cell in cells:
-        if cell["cell_type"] == "code":
-            exec(compile("".join(cell["source"]), f"{path.name}", "exec"), namespace)  # noqa: S102
-    assert "model" in namespace
+ROOT = Path(__file__).resolve().parent.parent
+NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
+EXPECTED = ["01_quickstart_pixels.ipynb", "02_head_to_head.ipynb", "03_arsq_suboptimal_data.ipynb"]
 
 
 def test_notebooks_are_valid_json_with_code():
-    assert NOTEBOOKS
+    assert [p.name for p in NOTEBOOKS] == EXPECTED
     for path in NOTEBOOKS:
         nb = json.loads(path.read_text())
         assert nb["nbformat"] == 4
         sources = ["".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "code"]
+        assert sources
         for src in sources:
-            compile(src, path.name, "exec")
+            # IPython line magics (``%matplotlib inline``) are not Python: compile the rest.
+            compile("\n".join("pass" if line.startswith("%") else line for line in src.splitlines()), path.name, "exec")
+        # One budget switch, read by every notebook; MuJoCo's GL backend set in the first code cell.
+        assert any('os.environ.get("C2F_NOTEBOOK_SMOKE") == "1"' in src for src in sources), path.name
+        assert 'os.environ.setdefault("MUJOCO_GL", "egl")' in sources[0], path.name
+
+
+def _kernel_manager(tmp_path: Path) -> Any:
+    """A kernel manager for an ipykernel of this interpreter (the venv the tests run in)."""
+    from ipykernel.kernelspec import write_kernel_spec
+    from jupyter_client.kernelspec import KernelSpecManager
+    from jupyter_client.manager import AsyncKernelManager
+
+    kernels = tmp_path / "kernels"
+    write_kernel_spec(kernels / "sb3-c2f-test")  # argv: sys.executable -m ipykernel_launcher
+    return AsyncKernelManager(
+        kernel_name="sb3-c2f-test", kernel_spec_manager=KernelSpecManager(kernel_dirs=[str(kernels)])
+    )
+
+
+def execute(path: Path, tmp_path: Path) -> tuple[Any, dict[str, Any], float]:
+    """Run ``path`` at the smoke budget; return the executed notebook, its JSON results and the seconds taken."""
+    nbformat = pytest.importorskip("nbformat")
+    nbclient = pytest.importorskip("nbclient")
+    nb = nbformat.read(path, as_version=4)
+    env = {k: v for k, v in os.environ.items() if k != "MPLBACKEND"}  # keep ipykernel's inline backend
+    env.update(
+        C2F_NOTEBOOK_SMOKE="1",
+        C2F_NOTEBOOK_OUT=str(tmp_path / "runs"),
+        PYTHONPATH=os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]),
+        MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"),
+        OMP_NUM_THREADS=os.environ.get("OMP_NUM_THREADS", "1"),
+    )
+    client = nbclient.NotebookClient(nb, km=_kernel_manager(tmp_path), timeout=600, allow_errors=False)
+    start = time.perf_counter()
+    client.execute(cwd=str(ROOT), env=env)
+    seconds = time.perf_counter() - start
+    stdout = "".join(o.get("text", "") for o in nb.cells[-1].get("outputs", []) if o.get("name") == "stdout")
+    lines = [line for line in stdout.splitlines() if line.startswith("{")]
+    assert lines, f"{path.name}: its last cell printed no JSON line: {stdout[-500:]!r}"
+    return nb, json.loads(lines[-1]), seconds
+
+
+def images(nb: Any) -> int:
+    return sum(
+        "image/png" in o.get("data", {}) for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
+    )
+
+
+def rate(x: Any) -> bool:
+    return isinstance(x, int | float) and 0.0 <= x <= 1.0
+
+
+@pytest.fixture(scope="module")
+def kernel_deps():
+    for module in ("nbclient", "nbformat", "ipykernel", "matplotlib"):
+        pytest.importorskip(module)
+    pytest.importorskip("metaworld")
+    pytest.importorskip("rliable")
+
+
+@pytest.mark.render
+def test_quickstart_pixels(kernel_deps, tmp_path):
+    nb, res, seconds = execute(ROOT / "notebooks" / "01_quickstart_pixels.ipynb", tmp_path)
+    print(f"01_quickstart_pixels: {seconds:.0f} s")
+    # The camera frame, the demo strip, the success curves and the rollout strip.
+    assert images(nb) >= 4
+    assert res["smoke"] is True and res["demos"] == 2
+    assert set(res["final_success"]) == {"CnnPolicy", "MultiInputPolicy"}
+    assert all(rate(v) for v in res["final_success"].values())
+    assert res["eval_points"] == 2  # EvalCallback every 20 of 40 steps, successes recorded
+    assert res["same_actions_after_load"] is True
+    assert isinstance(res["rollout"]["success"], bool) and res["rollout"]["steps"] > 0
+    assert (tmp_path / "runs" / "01_quickstart_pixels_smoke" / "cqn_pixels_state.zip").exists()
+
+
+def test_head_to_head(kernel_deps, tmp_path):
+    nb, res, seconds = execute(ROOT / "notebooks" / "02_head_to_head.ipynb", tmp_path)
+    print(f"02_head_to_head: {seconds:.0f} s")
+    # Learning curves, IQM curve, final-score intervals.
+    assert images(nb) >= 3
+    assert res["exit_code"] == 0 and res["runs_finished"] == res["runs_expected"] == 12
+    assert sorted(res["final_success"]) == ["cqn", "sac", "td3"]
+    assert all(rate(v) for v in res["final_success"].values())
+    for stats in res["aggregate"].values():
+        for point, low, high in stats.values():
+            assert all(rate(x) for x in (point, low, high)) and low <= point <= high
+    out = tmp_path / "runs" / "02_head_to_head_smoke"
+    assert (out / "results.csv").exists() and (out / "learning_curves.png").exists()
+
+
+def test_arsq_suboptimal_data(kernel_deps, tmp_path):
+    nb, res, seconds = execute(ROOT / "notebooks" / "03_arsq_suboptimal_data.ipynb", tmp_path)
+    print(f"03_arsq_suboptimal_data: {seconds:.0f} s")
+    # Data with both algorithms' choices (1 x 2 bins), Q maps (3 x 5 bins), the noisy-data learning curves.
+    assert images(nb) >= 3
+    motivating = res["motivating"]["1x2"]
+    # The paper's claim on the 1 level x 2 bins example: ARSQ finds the rare optimum, CQN the frequent mode.
+    assert motivating["ARSQ"]["optimal"] == motivating["ARSQ"]["seeds"] == 3
+    assert motivating["CQN"]["frequent"] == motivating["CQN"]["seeds"] == 3
+    noisy = res["noisy"]
+    assert noisy["exit_code"] == 0 and noisy["dataset_episodes"] == 6 and rate(noisy["dataset_success"])
+    for key in ("offline_success", "final_success"):
+        assert sorted(noisy[key]) == ["arsq", "cqn"] and all(rate(v) for v in noisy[key].values())
+
+
+def test_kernel_runs_this_interpreter(kernel_deps, tmp_path):
+    """The test kernel is this venv's Python, whatever ``python3`` kernels the machine has registered."""
+    km = _kernel_manager(tmp_path)
+    assert km.kernel_spec.argv[0] == sys.executable

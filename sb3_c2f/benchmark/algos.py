@@ -138,6 +138,26 @@ def load_hyperparams(algo: str, env_id: str, conf_dir: str | Path | None = None)
     raise KeyError(f"{path} has no entry for {env_id} and no 'default' entry; add one")
 
 
+def write_configs(
+    conf_dir: str | Path,
+    algos: Sequence[str],
+    tasks: Sequence[str],
+    overrides: dict[str, Any],
+    source_dir: str | Path | None = None,
+) -> Path:
+    """Write ``<conf_dir>/<algo>.yml`` for ``--conf-dir``: each task's entry of the configs in ``source_dir``
+    (default: the packaged ones) with ``overrides`` on top, e.g. small networks for a quick run.
+
+    :return: ``conf_dir``
+    """
+    conf_dir = Path(conf_dir)
+    conf_dir.mkdir(parents=True, exist_ok=True)
+    for algo in algos:
+        entries = {task: {**load_hyperparams(algo, task, source_dir), **overrides} for task in tasks}
+        (conf_dir / f"{algo}.yml").write_text(yaml.safe_dump(entries, sort_keys=False))
+    return conf_dir
+
+
 def init_params(cls: type) -> dict[str, inspect.Parameter]:
     """Constructor parameters of ``cls``, following ``**kwargs`` up the class hierarchy (first default wins)."""
     params: dict[str, inspect.Parameter] = {}

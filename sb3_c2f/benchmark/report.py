@@ -347,8 +347,11 @@ def _figure(n_panels: int) -> tuple[Any, list[Any]]:
     return fig, axes
 
 
-def plot_curves(runs: list[RunData], path: Path) -> None:
-    """Success rate against env steps per task: mean over seeds and its 95% t-interval band."""
+def curves_figure(runs: list[RunData]) -> Any:
+    """Success rate against env steps per task: mean over seeds and its 95% t-interval band.
+
+    :return: a matplotlib ``Figure`` (no pyplot state; a notebook displays it with ``display(fig)``)
+    """
     tasks = sorted({r.task for r in runs})
     fig, axes = _figure(len(tasks))
     for ax, task in zip(axes, tasks, strict=True):
@@ -372,14 +375,22 @@ def plot_curves(runs: list[RunData], path: Path) -> None:
         ax.set_ylim(-0.02, 1.02)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    _save(fig, path)
+    return fig
 
 
-def plot_aggregate(runs: list[RunData], path: Path, reps: int = 500) -> bool:
-    """IQM success over tasks and seeds against env steps, with a stratified-bootstrap 95% band."""
+def plot_curves(runs: list[RunData], path: Path) -> None:
+    """Write :func:`curves_figure` to ``path`` (PNG)."""
+    _save(curves_figure(runs), path)
+
+
+def aggregate_figure(runs: list[RunData], reps: int = 500) -> Any | None:
+    """IQM success over tasks and seeds against env steps, with a stratified-bootstrap 95% band.
+
+    :return: a matplotlib ``Figure``, or ``None`` when no algorithm has a seed finished on all its tasks
+    """
     curves, grids = curve_arrays(runs)
     if not curves:
-        return False
+        return None
     estimates = aggregate_curves(curves, reps=reps)
     fig, (ax,) = _figure(1)
     for algo, (iqm, interval) in estimates.items():
@@ -394,6 +405,14 @@ def plot_aggregate(runs: list[RunData], path: Path, reps: int = 500) -> bool:
     ax.set_ylim(-0.02, 1.02)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
+    return fig
+
+
+def plot_aggregate(runs: list[RunData], path: Path, reps: int = 500) -> bool:
+    """Write :func:`aggregate_figure` to ``path`` (PNG); ``False`` (nothing written) when there is none."""
+    fig = aggregate_figure(runs, reps)
+    if fig is None:
+        return False
     _save(fig, path)
     return True
 
