@@ -122,6 +122,24 @@ def _import_mujoco() -> Any:
     return mujoco
 
 
+def fault_step(env: Any, fault: str) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+    """End ``env``'s episode on a simulator fault: the last sane observation, truncation, physics reset.
+
+    Shared by the Meta-World and robosuite envs (``n_sim_errors``, ``_faulted``, ``_last_obs``,
+    ``sim_faults``, ``model``, ``data`` and ``_mujoco`` are their common attributes).
+    """
+    env.n_sim_errors += 1
+    env._faulted = fault
+    # Back to a sane state at once (what the next reset() builds on, and what render() would draw).
+    try:
+        env._mujoco.mj_resetData(env.model, env.data)
+        env._mujoco.mj_forward(env.model, env.data)
+    except env._mujoco.FatalError:  # MuJoCo still failing: reset() rebuilds the state from scratch
+        pass
+    env.sim_faults.clear()
+    return env._last_obs, 0.0, False, True, {"is_success": False, "sim_error": fault}
+
+
 class MetaWorldC2FEnv(gym.Env):
     """One Meta-World v3 task with a sparse reward, joint-delta or hand-delta control and pixel observations.
 
@@ -396,7 +414,7 @@ class MetaWorldC2FEnv(gym.Env):
         except self._mujoco.FatalError as exc:
             fault = f"MuJoCo error: {exc}"
         if fault is not None:
-            return self._fault_step(fault)
+            return fault_step(self, fault)
         self._mw_obs = np.asarray(mw_obs, dtype=np.float64)
         if self.control == "joint_delta":
             # Meta-World's success tests depend on object poses only; the action is passed for its
@@ -405,19 +423,6 @@ class MetaWorldC2FEnv(gym.Env):
         success = bool(mw_info["success"])
         self._last_obs = self._get_obs()
         return self._last_obs, float(success), success, False, {"is_success": success}
-
-    def _fault_step(self, fault: str) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        """End the episode on a simulator fault: the last sane observation, truncation, physics reset."""
-        self.n_sim_errors += 1
-        self._faulted = fault
-        # Back to a sane state at once (what the next reset() builds on, and what render() would draw).
-        try:
-            self._mujoco.mj_resetData(self.model, self.data)
-            self._mujoco.mj_forward(self.model, self.data)
-        except self._mujoco.FatalError:  # MuJoCo still failing: reset() rebuilds the state from scratch
-            pass
-        self.sim_faults.clear()
-        return self._last_obs, 0.0, False, True, {"is_success": False, "sim_error": fault}
 
     def _joint_step(self, action: np.ndarray) -> None:
         mujoco, model, data = self._mujoco, self.model, self.data

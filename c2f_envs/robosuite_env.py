@@ -25,6 +25,7 @@ from c2f_envs.metaworld_env import (
     SimFaultDetector,
     _import_mujoco,
     _valid_choice,
+    fault_step,
 )
 
 #: robosuite environments of the suite (single Panda arm; Wipe and the two-arm tasks are left out).
@@ -488,23 +489,10 @@ class RobosuiteC2FEnv(gym.Env):
         except self._mujoco.FatalError as exc:
             fault = f"MuJoCo error: {exc}"
         if fault is not None:
-            return self._fault_step(fault)
+            return fault_step(self, fault)
         success = bool(self._rs._check_success())
         self._last_obs = self._get_obs()
         return self._last_obs, float(success), success, False, {"is_success": success}
-
-    def _fault_step(self, fault: str) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        """End the episode on a simulator fault: the last sane observation, truncation, physics reset."""
-        self.n_sim_errors += 1
-        self._faulted = fault
-        # Back to a sane state at once (what the next reset() builds on, and what render() would draw).
-        try:
-            self._mujoco.mj_resetData(self.model, self.data)
-            self._mujoco.mj_forward(self.model, self.data)
-        except self._mujoco.FatalError:  # MuJoCo still failing: reset() rebuilds the state from scratch
-            pass
-        self.sim_faults.clear()
-        return self._last_obs, 0.0, False, True, {"is_success": False, "sim_error": fault}
 
     def _joint_step(self, action: np.ndarray) -> None:
         # robosuite's own step runs its controller stack in Python at every 2 ms substep (~75% of a step);
