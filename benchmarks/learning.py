@@ -166,78 +166,119 @@ def main() -> None:
     args = parser.parse_args()
     th.set_num_threads(args.threads)
     RESULTS.mkdir(parents=True, exist_ok=True)
-    runs: list[dict[str, Any]] = []
+    path = RESULTS / f"learning_{args.task}{'_' + args.tag if args.tag else ''}.json"
+    if args.task == "pendulum-random":
+        write_results(path, args, [], pendulum_random(args))
+        return
+    todo: list[tuple[dict[str, Any], Any]] = []
     if args.task == "finereach":
         args.timesteps = args.timesteps or 4000
         args.eval_episodes = args.eval_episodes or 50
         for seed in args.seeds:
             for levels in (3, 1):
-                runs.append(run_finereach(seed, levels, 5, args))
-                print(json.dumps(runs[-1]), flush=True)
-        summary = {
-            f"{levels}x5": {
-                "final_success_mean": float(np.mean([r["final_success"] for r in runs if r["levels"] == levels])),
-                "final_success_per_seed": [r["final_success"] for r in runs if r["levels"] == levels],
-            }
-            for levels in (3, 1)
-        }
+                todo.append(({"seed": seed, "levels": levels}, lambda s=seed, n=levels: run_finereach(s, n, 5, args)))
     elif args.task == "metaworld":
         args.timesteps = args.timesteps or 6000
         args.eval_episodes = args.eval_episodes or 25
         args.demos = 10 if args.demos == 50 else args.demos
         for env_id in args.envs:
             for seed in args.seeds:
-                runs.append(run_metaworld(env_id, seed, args))
-                print(json.dumps(runs[-1]), flush=True)
-        summary = {
-            env_id: {
-                "final_success_mean": float(np.mean([r["final_success"] for r in runs if r["env_id"] == env_id])),
-                "final_success_per_seed": [r["final_success"] for r in runs if r["env_id"] == env_id],
-                "curve_mean": [
-                    float(np.mean([r["curve"][i]["success"] for r in runs if r["env_id"] == env_id])) for i in range(5)
-                ],
-            }
-            for env_id in args.envs
-        }
-    elif args.task == "pendulum-random":
-        # Reference point: the uniform random policy, evaluated like the trained agents.
-        args.eval_episodes = args.eval_episodes or 10
-        env = gym.make("Pendulum-v1")
-        returns = []
-        for seed in args.seeds:
-            env.action_space.seed(seed)
-            for i in range(args.eval_episodes):
-                env.reset(seed=seed * 1000 + i)
-                done, ret = False, 0.0
-                while not done:
-                    _, reward, terminated, truncated, _ = env.step(env.action_space.sample())
-                    ret, done = ret + float(reward), terminated or truncated
-                returns.append(ret)
-        summary = {"random_return_mean": float(np.mean(returns)), "random_return_std": float(np.std(returns))}
+                todo.append(({"env_id": env_id, "seed": seed}, lambda e=env_id, s=seed: run_metaworld(e, s, args)))
     else:
         args.timesteps = args.timesteps or 15000
         args.eval_episodes = args.eval_episodes or 10
         for seed in args.seeds:
-            runs.append(run_pendulum(seed, args))
-            print(json.dumps(runs[-1]), flush=True)
-        summary = {
-            "final_return_per_seed": [r["final_return"] for r in runs],
-            "final_return_mean": float(np.mean([r["final_return"] for r in runs])),
+            todo.append(({"seed": seed}, lambda s=seed: run_pendulum(s, args)))
+    for key, run in todo:
+        # Runs already in the file are skipped: a killed invocation resumes, and two processes with
+        # different --seeds/--envs fill one file.
+        if any(_matches(r, key) for r in read_runs(path)):
+            print("already in", path, key, flush=True)
+            continue
+        result = run()
+        print(json.dumps(result), flush=True)
+        merge_run(path, args, key, result)
+    summary = json.loads(path.read_text())["summary"]
+    print(json.dumps(summary, indent=2))
+    print(f"wrote {path}")
+
+
+def pendulum_random(args: argparse.Namespace) -> dict[str, Any]:
+    """Reference point: the uniform random policy, evaluated like the trained agents."""
+    args.eval_episodes = args.eval_episodes or 10
+    env = gym.make("Pendulum-v1")
+    returns = []
+    for seed in args.seeds:
+        env.action_space.seed(seed)
+        for i in range(args.eval_episodes):
+            env.reset(seed=seed * 1000 + i)
+            done, ret = False, 0.0
+            while not done:
+                _, reward, terminated, truncated, _ = env.step(env.action_space.sample())
+                ret, done = ret + float(reward), terminated or truncated
+            returns.append(ret)
+    return {"random_return_mean": float(np.mean(returns)), "random_return_std": float(np.std(returns))}
+
+
+def summarise(task: str, runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per-variant means over the runs in a results file."""
+    if task == "finereach":
+        return {
+            f"{levels}x5": {
+                "final_success_mean": float(np.mean([r["final_success"] for r in mine])),
+                "final_success_per_seed": [r["final_success"] for r in mine],
+            }
+            for levels in (3, 1)
+            if (mine := [r for r in runs if r["levels"] == levels])
         }
+    if task == "metaworld":
+        return {
+            env_id: {
+                "final_success_mean": float(np.mean([r["final_success"] for r in mine])),
+                "final_success_per_seed": [r["final_success"] for r in mine],
+                "curve_mean": [float(np.mean([r["curve"][i]["success"] for r in mine])) for i in range(5)],
+            }
+            for env_id in sorted({r["env_id"] for r in runs})
+            if (mine := [r for r in runs if r["env_id"] == env_id])
+        }
+    return {
+        "final_return_per_seed": [r["final_return"] for r in runs],
+        "final_return_mean": float(np.mean([r["final_return"] for r in runs])),
+    }
+
+
+def _matches(run: dict[str, Any], key: dict[str, Any]) -> bool:
+    return all(run.get(k) == v for k, v in key.items())
+
+
+def read_runs(path: Path) -> list[dict[str, Any]]:
+    return json.loads(path.read_text())["runs"] if path.exists() else []
+
+
+def merge_run(path: Path, args: argparse.Namespace, key: dict[str, Any], result: dict[str, Any]) -> None:
+    """Add one run to the results file under a lock (read, merge, atomic rewrite)."""
+    import fcntl
+
+    with open(path.with_suffix(".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        runs = [r for r in read_runs(path) if not _matches(r, key)] + [result]
+        runs.sort(key=lambda r: tuple(str(r.get(k)) for k in ("env_id", "seed", "levels")))
+        write_results(path, args, runs, summarise(args.task, runs))
+
+
+def write_results(path: Path, args: argparse.Namespace, runs: list[dict[str, Any]], summary: dict[str, Any]) -> None:
+    import sb3_c2f
+    from sb3_c2f.common.utils import atomic_write
+
     out = {
         "task": args.task,
-        "args": vars(args),
+        "args": {k: v for k, v in vars(args).items() if k not in ("seeds", "envs")},
         "summary": summary,
         "runs": runs,
         "torch_threads": th.get_num_threads(),
+        "sb3_c2f_path": str(Path(sb3_c2f.__file__).parent),
     }
-    import sb3_c2f
-
-    out["sb3_c2f_path"] = str(Path(sb3_c2f.__file__).parent)
-    path = RESULTS / f"learning_{args.task}{'_' + args.tag if args.tag else ''}.json"
-    path.write_text(json.dumps(out, indent=2))
-    print(json.dumps(summary, indent=2))
-    print(f"wrote {path}")
+    atomic_write(path, "json", lambda f: f.write(json.dumps(out, indent=2).encode()))
 
 
 if __name__ == "__main__":

@@ -232,12 +232,14 @@ def test_aggregate_iqm_matches_hand_computed_values():
     assert mean == pytest.approx(0.4) and low == pytest.approx(0.4 - 4.302653 * 0.2 / 3**0.5, rel=1e-5)
 
 
-def _run_data(seed: int, success: list[float], task: str = TASK) -> report.RunData:
+def _run_data(
+    seed: int, success: list[float], task: str = TASK, algo: str = "cqn", finished: bool = True
+) -> report.RunData:
     n = len(success)
     t = np.arange(1, n + 1) * 100
     z = np.zeros(n)
     return report.RunData(
-        task, "cqn", seed, int(t[-1]), True, t, np.array(success), z, z, z, t / 10, t / 5, 3, Path(".")
+        task, algo, seed, int(t[-1]), finished, t, np.array(success), z, z, z, t / 10, t / 5, 3, Path(".")
     )
 
 
@@ -256,6 +258,21 @@ def test_report_figures_are_returned_for_notebooks():
     aggregate = report.aggregate_figure(runs, reps=50)
     assert aggregate is not None and len(aggregate.axes[0].lines) == 1  # one algorithm
     assert report.aggregate_figure([], reps=50) is None
+
+
+def test_curves_leave_out_unfinished_runs_and_keep_one_colour_per_algorithm():
+    runs = [
+        _run_data(0, [0.0, 0.5, 1.0]),
+        _run_data(1, [0.0], finished=False),  # a run in progress must not cut the finished curve
+        _run_data(0, [0.1, 0.2, 0.3], algo="sac"),
+        _run_data(0, [0.2, 0.4], "other", algo="sac", finished=False),
+    ]
+    first, other = report.curves_figure(runs).axes
+    cqn, sac = first.lines
+    assert cqn.get_label() == "cqn (1 seed)" and list(cqn.get_xdata()) == [100, 200, 300]
+    (sac_other,) = other.lines
+    assert sac_other.get_label() == "sac (1 seed, unfinished)" and sac_other.get_linestyle() == "--"
+    assert sac.get_color() == sac_other.get_color() != cqn.get_color()
 
 
 def test_write_configs_puts_overrides_on_the_packaged_entries(tmp_path):

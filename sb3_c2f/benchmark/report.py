@@ -347,16 +347,27 @@ def _figure(n_panels: int) -> tuple[Any, list[Any]]:
     return fig, axes
 
 
+def algo_colours(runs: list[RunData]) -> dict[str, str]:
+    """One matplotlib colour per algorithm, the same in every panel and figure of a report."""
+    return {algo: f"C{i % 10}" for i, algo in enumerate(sorted({r.algo for r in runs}))}
+
+
 def curves_figure(runs: list[RunData]) -> Any:
     """Success rate against env steps per task: mean over seeds and its 95% t-interval band.
+
+    Finished runs only, where a (task, algorithm) pair has any; otherwise its unfinished runs, dashed
+    and labelled so: mixing the two would cut the curve at the shortest run.
 
     :return: a matplotlib ``Figure`` (no pyplot state; a notebook displays it with ``display(fig)``)
     """
     tasks = sorted({r.task for r in runs})
+    colours = algo_colours(runs)
     fig, axes = _figure(len(tasks))
     for ax, task in zip(axes, tasks, strict=True):
         for algo in sorted({r.algo for r in runs if r.task == task}):
             mine = [r for r in runs if r.task == task and r.algo == algo]
+            finished = [r for r in mine if r.finished]
+            mine = finished or mine
             grid = mine[0].timesteps
             for r in mine[1:]:
                 grid = np.intersect1d(grid, r.timesteps)
@@ -364,10 +375,12 @@ def curves_figure(runs: list[RunData]) -> Any:
                 continue
             values = np.array([_at(r, grid) for r in mine])
             stats = np.array([mean_ci(values[:, j]) for j in range(len(grid))])
-            (line,) = ax.plot(grid, stats[:, 0], marker="o", markersize=3, label=f"{algo} ({len(mine)} seeds)")
+            label = f"{algo} ({len(mine)} seed{'s' if len(mine) > 1 else ''}{'' if finished else ', unfinished'})"
+            style = "-" if finished else "--"
+            ax.plot(grid, stats[:, 0], style, marker="o", markersize=3, color=colours[algo], label=label)
             if len(mine) > 1:
                 ax.fill_between(
-                    grid, np.clip(stats[:, 1], 0, 1), np.clip(stats[:, 2], 0, 1), alpha=0.2, color=line.get_color()
+                    grid, np.clip(stats[:, 1], 0, 1), np.clip(stats[:, 2], 0, 1), alpha=0.2, color=colours[algo]
                 )
         ax.set_title(task, fontsize=10)
         ax.set_xlabel("env steps")
@@ -392,13 +405,13 @@ def aggregate_figure(runs: list[RunData], reps: int = 500) -> Any | None:
     if not curves:
         return None
     estimates = aggregate_curves(curves, reps=reps)
+    colours = algo_colours(runs)
     fig, (ax,) = _figure(1)
     for algo, (iqm, interval) in estimates.items():
         n_seeds, n_tasks, _ = curves[algo].shape
-        (line,) = ax.plot(
-            grids[algo], iqm, marker="o", markersize=3, label=f"{algo} ({n_tasks} tasks x {n_seeds} seeds)"
-        )
-        ax.fill_between(grids[algo], interval[0], interval[1], alpha=0.2, color=line.get_color())
+        label = f"{algo} ({n_tasks} tasks x {n_seeds} seeds)"
+        ax.plot(grids[algo], iqm, marker="o", markersize=3, color=colours[algo], label=label)
+        ax.fill_between(grids[algo], interval[0], interval[1], alpha=0.2, color=colours[algo])
     ax.set_title("IQM success rate across tasks (finished runs)", fontsize=10)
     ax.set_xlabel("env steps")
     ax.set_ylabel("IQM success rate")
