@@ -44,7 +44,7 @@ def success_rate(model: CQN, env_id: str, n_episodes: int, seed: int) -> float:
     wins = 0
     for i in range(n_episodes):
         obs, _ = env.reset(seed=10_000 + seed * 1000 + i)
-        done, info = False, {}
+        done, info = False, dict[str, Any]()
         while not done:
             action, _ = model.predict(obs, deterministic=True)
             obs, _, terminated, truncated, info = env.step(action)
@@ -139,10 +139,16 @@ def run_pendulum(seed: int, args: argparse.Namespace) -> dict[str, Any]:
     chunk = args.timesteps // 5
     for _ in range(5):
         model.learn(chunk, reset_num_timesteps=False)
-        mean, std = evaluate_policy(
-            model, gym.make("Pendulum-v1"), n_eval_episodes=args.eval_episodes, deterministic=True
+        returns, _ = evaluate_policy(
+            model, gym.make("Pendulum-v1"), n_eval_episodes=args.eval_episodes, return_episode_rewards=True
         )
-        curve.append({"env_steps": model.num_timesteps, "return_mean": float(mean), "return_std": float(std)})
+        curve.append(
+            {
+                "env_steps": model.num_timesteps,
+                "return_mean": float(np.mean(returns)),
+                "return_std": float(np.std(returns)),
+            }
+        )
     return {
         "seed": seed,
         "curve": curve,
@@ -278,7 +284,12 @@ def write_results(path: Path, args: argparse.Namespace, runs: list[dict[str, Any
         "torch_threads": th.get_num_threads(),
         "sb3_c2f_path": str(Path(sb3_c2f.__file__).parent),
     }
-    atomic_write(path, "json", lambda f: f.write(json.dumps(out, indent=2).encode()))
+    data = json.dumps(out, indent=2).encode()
+
+    def write(f: Any) -> None:
+        f.write(data)
+
+    atomic_write(path, "json", write)
 
 
 if __name__ == "__main__":

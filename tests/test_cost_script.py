@@ -1,0 +1,55 @@
+"""benchmarks/cost.py (training cost, GPU-ready) runs on a CPU at tiny shapes and writes its files."""
+
+import importlib.util
+import json
+import os
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "cost.py"
+
+
+def _cost_module():
+    spec = importlib.util.spec_from_file_location("c2f_cost_script", SCRIPT)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_cost_script_measures_every_section_on_cpu(tmp_path):
+    cost = _cost_module()
+    results = cost.main(["--quick", "--device", "cpu", "--out", str(tmp_path)])
+    update = results["update"]
+    for key in ("pixel_cqn", "state_cqn", "state_arsq"):
+        assert update["median_ms"][f"{key}/fp32"] > 0 and update["median_ms"][f"{key}/bf16"] > 0
+        assert update["gflop_per_update"][key] > 0
+    assert update["ratios"]["state_cqn_over_sac"] == pytest.approx(
+        update["median_ms"]["state_cqn/fp32"] / update["median_ms"]["state_sac/fp32"]
+    )
+    assert set(results["act"]["ratios_arsq_over_cqn"]) == {
+        "state_stochastic", "state_deterministic", "pixel_stochastic", "pixel_deterministic"
+    }  # fmt: skip
+    assert set(results["throughput"]["steps_per_second"]) == {"cqn", "arsq", "sac"}
+    assert all(v > 0 for v in results["throughput"]["steps_per_second"].values())
+    for key in ("pixel_cqn/fp32", "pixel_cqn/bf16", "state_cqn/fp32", "state_cqn/bf16"):
+        kinds = results["profile"][key]["ms_by_kind"]
+        assert kinds["convolution" if key.startswith("pixel") else "matmul"] > 0
+    assert all(v > 0 for v in results["limits"].values())
+    written = json.loads((tmp_path / "cost_cpu.json").read_text())
+    assert written["meta"]["args"]["batch"] == 8
+    text = (tmp_path / "cost_cpu.md").read_text()
+    assert "## ms per gradient update" in text and "| pixel_cqn |" in text
+
+
+def test_cost_script_refuses_cuda_without_a_device(tmp_path):
+    cost = _cost_module()
+    import torch as th
+
+    if th.cuda.is_available():
+        pytest.skip("a CUDA device is present")
+    with pytest.raises(SystemExit, match="no CUDA device"):
+        cost.main(["--quick", "--device", "cuda", "--out", str(tmp_path)])
