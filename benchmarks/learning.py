@@ -195,6 +195,7 @@ def main() -> None:
         args.eval_episodes = args.eval_episodes or 10
         for seed in args.seeds:
             todo.append(({"seed": seed}, lambda s=seed: run_pendulum(s, args)))
+    check_settings(path, args)
     for key, run in todo:
         # Runs already in the file are skipped: a killed invocation resumes, and two processes with
         # different --seeds/--envs fill one file.
@@ -255,6 +256,23 @@ def summarise(task: str, runs: list[dict[str, Any]]) -> dict[str, Any]:
 
 def _matches(run: dict[str, Any], key: dict[str, Any]) -> bool:
     return all(run.get(k) == v for k, v in key.items())
+
+
+#: Arguments that must match for runs to share a results file (not the seeds, envs or threads).
+SETTINGS = ("task", "tag", "cqn_kwargs", "timesteps", "pretrain_steps", "demos", "eval_episodes")
+
+
+def check_settings(path: Path, args: argparse.Namespace) -> None:
+    """Refuse to add runs with other settings to an existing results file."""
+    if not path.exists():
+        return
+    stored = json.loads(path.read_text())["args"]
+    differ = {k: (stored.get(k), getattr(args, k)) for k in SETTINGS if stored.get(k) != getattr(args, k)}
+    if differ:
+        raise SystemExit(
+            f"{path} holds runs made with other settings {differ} (stored, given): "
+            "choose another --tag, or move the file away to start afresh"
+        )
 
 
 def read_runs(path: Path) -> list[dict[str, Any]]:
