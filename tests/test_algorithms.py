@@ -240,14 +240,16 @@ def test_infinite_action_bounds_error(algo):
 
 
 def test_faithful_defaults_of_both_algorithms():
-    """Issue 8: the authors' released settings by default (1-step returns for both; CQN's C51 support
-    [-2, 2]; the authors' loss normalisation; two dueling streams; episode sampling)."""
+    """Issue 8: the authors' released settings by default (CQN's C51 support [-2, 2]; the authors' loss
+    normalisation; two dueling streams; episode sampling), except CQN's 3-step returns (the paper's: the
+    released 1-step did worse on Meta-World button-press); ARSQ 1-step (soft targets)."""
     cqn = CQN("MlpPolicy", "C2F/FineReach-v0", **tiny())
     arsq = ARSQ("MlpPolicy", "C2F/FineReach-v0", **tiny())
     for model in (cqn, arsq):
-        assert model.n_steps == 1 and model.loss_normalization == "authors" and model.sampling == "episode"
+        assert model.loss_normalization == "authors" and model.sampling == "episode"
         assert model.policy.trunk_dim == 64
         assert model.policy.optimizer.defaults["weight_decay"] == 0.1
+    assert (cqn.n_steps, arsq.n_steps) == (3, 1) and cqn.replay_buffer.n_steps == 3
     assert (cqn.policy.v_min, cqn.policy.v_max) == (-2.0, 2.0)
     assert cqn.policy.critic.value_stream is not None and not cqn.policy.shared_dueling_body
     assert not arsq.policy.position_input and arsq.policy.backbone == "shared" and arsq.policy.dim_conditioning
@@ -262,7 +264,7 @@ def test_shared_arguments_are_declared_once(algo):
 
     own = set(inspect.signature(algo.__init__).parameters) - {"self", "kwargs", "policy", "env", "learning_rate"}
     shared = set(inspect.signature(C2FOffPolicyAlgorithm.__init__).parameters)
-    assert own & shared <= {"bc_margin", "bc_loss", "policy_kwargs"}  # defaults that differ per algorithm
+    assert own & shared <= {"bc_margin", "bc_loss", "n_steps", "policy_kwargs"}  # defaults that differ per algorithm
     model = algo("MlpPolicy", "C2F/FineReach-v0", **tiny(tau=0.3, relabel_successes=False))
     assert model.tau == 0.3 and not model.relabel_successes
     with pytest.raises(TypeError):

@@ -32,10 +32,10 @@ class CQN(C2FOffPolicyAlgorithm):
     level; acting zooms in level by level. Trained with a distributional (C51) double-Q loss
     on 50/50 online/demo batches plus a BC loss on the demo rows. Defaults follow the authors'
     code for RLBench (``cqn.py``, ``cfgs/config_rlbench.yaml``): two dueling streams with their own
-    trunks, target critic averaged whole, 1-step returns and a C51 support of ``[-2, 2]`` (the
-    paper's Table 4 lists 3-step returns and ``[-1, 1]``: pass ``n_steps=3, v_min=-1, v_max=1``).
-    The released config is what produced the released results, and a support wider than the
-    return range keeps the projected targets off the top atom.
+    trunks, target critic averaged whole and a C51 support of ``[-2, 2]`` (the paper's Table 4:
+    ``[-1, 1]``; a support wider than the return range keeps the projected targets off the top atom).
+    One exception: 3-step returns as in the paper's Table 4, not the released config's 1-step
+    returns, which did worse on Meta-World button-press (docs/faithful.md; ``n_steps=1`` for theirs).
 
     Loss (``loss_normalization="authors"``)::
 
@@ -62,6 +62,7 @@ class CQN(C2FOffPolicyAlgorithm):
     :param dueling: dueling heads (paper) or plain heads (ablation)
     :param shared_dueling_body: value and advantage heads on one MLP stream (cheaper, see
         :class:`~sb3_c2f.cqn.policies.CQNCritic`) instead of the authors' two streams
+    :param n_steps: n-step return length (3, the paper's; the authors' released RLBench config uses 1)
     :param kwargs: the shared arguments of :class:`~sb3_c2f.common.off_policy.C2FOffPolicyAlgorithm`
         (``buffer_size``, ``batch_size``, ``demonstrations``, ``n_steps``, ``tau``, ``rl_coef``, ...)
     """
@@ -93,6 +94,7 @@ class CQN(C2FOffPolicyAlgorithm):
         distributional: bool = True,
         dueling: bool = True,
         shared_dueling_body: bool = False,
+        n_steps: int = 3,
         policy_kwargs: dict[str, Any] | None = None,
         **kwargs: Any,
     ) -> None:
@@ -116,7 +118,14 @@ class CQN(C2FOffPolicyAlgorithm):
             **(policy_kwargs or {}),
         }
         super().__init__(
-            policy, env, learning_rate, bc_margin=bc_margin, bc_loss=bc_loss, policy_kwargs=policy_kwargs, **kwargs
+            policy,
+            env,
+            learning_rate,
+            bc_margin=bc_margin,
+            bc_loss=bc_loss,
+            n_steps=n_steps,
+            policy_kwargs=policy_kwargs,
+            **kwargs,
         )
 
     def _create_aliases(self) -> None:
