@@ -106,7 +106,10 @@ def test_cqn_learns_from_single_frame_pixel_demos_with_frame_stack(tmp_path):
     assert demos[0]["observations"]["corner"].shape[1:] == (32, 32, 3)
     assert demos[0]["observations"]["proprio"].shape[1:] == (8,)
     policy_kwargs = {"net_arch": [16, 16], "features_extractor_kwargs": {"cnn_channels": (4, 4, 4, 4)}}
-    model = CQN("MultiInputPolicy", env, demonstrations=demos, **{**TINY, "policy_kwargs": policy_kwargs}, seed=0)
+    # 1-step returns: each row's next observation is the next step's (compared with the env below).
+    model = CQN(
+        "MultiInputPolicy", env, demonstrations=demos, **{**TINY, "policy_kwargs": policy_kwargs}, n_steps=1, seed=0
+    )
     buffer = model.replay_buffer
     assert buffer.frame_stack == 3 and buffer.demos.observations["corner"].shape[1:] == (3, 32, 32)
     # The stacks rebuilt from the demo's single frames are the env's own stacks along the episode.
