@@ -64,7 +64,7 @@ class CQN(C2FOffPolicyAlgorithm):
         :class:`~sb3_c2f.cqn.policies.CQNCritic`) instead of the authors' two streams
     :param n_steps: n-step return length (3, the paper's; the authors' released RLBench config uses 1)
     :param kwargs: the shared arguments of :class:`~sb3_c2f.common.off_policy.C2FOffPolicyAlgorithm`
-        (``buffer_size``, ``batch_size``, ``demonstrations``, ``n_steps``, ``tau``, ``rl_coef``, ...)
+        (``buffer_size``, ``batch_size``, ``demonstrations``, ``tau``, ``rl_coef``, ...)
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
