@@ -47,6 +47,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch as th
+from cost import with_setting  # benchmarks/cost.py, beside this script
 from gymnasium import spaces
 from stable_baselines3.common.logger import configure
 from torch.utils._python_dispatch import TorchDispatchMode
@@ -150,20 +151,6 @@ def work(fn: Callable[[], Any]) -> dict[str, float]:
     with OpCounter() as ops:
         fn()
     return {"gflops": flops.get_total_flops() / 1e9, "aten_ops": float(ops.count)}
-
-
-def with_setting(obj: Any, name: str, value: Any, fn: Callable[[], Any]) -> Callable[[], Any]:
-    """``fn`` run with ``obj.<name> = value``, restored afterwards."""
-
-    def run() -> Any:
-        default = getattr(obj, name)
-        setattr(obj, name, value)
-        try:
-            return fn()
-        finally:
-            setattr(obj, name, default)
-
-    return run
 
 
 def bench_config(name: str, args: argparse.Namespace) -> dict[str, Any]:

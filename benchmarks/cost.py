@@ -402,12 +402,16 @@ def markdown(results: dict[str, Any]) -> str:
             "| update | fp32 ms | bf16 ms | GFLOP | GFLOP/s fp32 | GFLOP/s bf16 |",
             "| --- | --- | --- | --- | --- | --- |",
         ]
+        ms, rate = u["median_ms"], u["achieved_gflops"]
         for key, gflop in u["gflop_per_update"].items():
-            cells = [f"{u['median_ms'][f'{key}/fp32']:.1f}", "", f"{gflop:.1f}", "", ""]
-            cells[3] = f"{u['achieved_gflops'][f'{key}/fp32']:.0f}"
-            if f"{key}/bf16" in u["median_ms"]:
-                cells[1] = f"{u['median_ms'][f'{key}/bf16']:.1f}"
-                cells[4] = f"{u['achieved_gflops'][f'{key}/bf16']:.0f}"
+            bf16 = f"{key}/bf16" in ms  # SAC has no bf16 variant
+            cells = [
+                f"{ms[f'{key}/fp32']:.1f}",
+                f"{ms[f'{key}/bf16']:.1f}" if bf16 else "",
+                f"{gflop:.1f}",
+                f"{rate[f'{key}/fp32']:.0f}",
+                f"{rate[f'{key}/bf16']:.0f}" if bf16 else "",
+            ]
             lines.append(f"| {key} | " + " | ".join(cells) + " |")
         lines += ["", "| ratio | value |", "| --- | --- |"]
         lines += [f"| {k} | {v:.2f}x |" for k, v in u["ratios"].items()]

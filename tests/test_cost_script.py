@@ -45,11 +45,8 @@ def test_cost_script_measures_every_section_on_cpu(tmp_path):
     assert "## ms per gradient update" in text and "| pixel_cqn |" in text
 
 
-def test_cost_script_refuses_cuda_without_a_device(tmp_path):
+def test_cost_script_refuses_cuda_without_a_device(tmp_path, monkeypatch):
     cost = _cost_module()
-    import torch as th
-
-    if th.cuda.is_available():
-        pytest.skip("a CUDA device is present")
+    monkeypatch.setattr(cost.th.cuda, "is_available", lambda: False)  # as on a machine without a GPU
     with pytest.raises(SystemExit, match="no CUDA device"):
         cost.main(["--quick", "--device", "cuda", "--out", str(tmp_path)])
