@@ -24,7 +24,7 @@ import c2f_envs.toy  # noqa: F401
 from sb3_c2f import CQN
 from sb3_c2f.benchmark import algos, cli, report
 from sb3_c2f.benchmark.evaluation import load_evaluations
-from sb3_c2f.benchmark.runner import RunSpec
+from sb3_c2f.benchmark.runner import RunSpec, execute
 from sb3_c2f.common.buffers import DemoReplayBuffer
 from sb3_c2f.common.demos import load_episodes
 from sb3_c2f.zoo import config_dir, scaled_config
@@ -108,6 +108,21 @@ def test_changed_settings_are_refused(tmp_path, tiny_conf):
     (spec.run_dir / "run.json").write_text(json.dumps({"status": "finished", "settings": spec.settings()}))
     with pytest.raises(SystemExit, match="other settings.*steps: 100 there, 200 now"):
         cli.main(_args(out, tiny_conf, ["sac"], 200))
+
+
+def test_a_run_held_by_another_process_is_left_alone(tmp_path):
+    import fcntl
+
+    out = tmp_path / "bench"
+    spec = RunSpec(TASK, "sac", 0, 100, 100, 3, 100, str(out / "demos" / "C2F-FineReach-v0_2.npz"), str(out))
+    spec.run_dir.mkdir(parents=True)
+    info = json.dumps({"status": "running", "settings": spec.settings()})
+    (spec.run_dir / "run.json").write_text(info)
+    with open(spec.run_dir / ".lock", "w") as held:
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)  # as the process training it holds it
+        result = execute(spec)
+    assert result["status"] == "failed" and "being trained by another process" in result["error"]
+    assert (spec.run_dir / "run.json").read_text() == info and not (spec.run_dir / "error.txt").exists()
 
 
 def test_dataset_offline_to_online_evaluates_after_pretraining(tmp_path, tiny_conf):

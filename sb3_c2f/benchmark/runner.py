@@ -157,6 +157,10 @@ def check_checkpoint(state: dict[str, Any], spec: RunSpec, ckpt_dir: Path) -> No
             )
 
 
+class RunBusy(RuntimeError):
+    """The run folder is locked by another process training the same run (its files are left alone)."""
+
+
 @contextmanager
 def _run_lock(run_dir: Path) -> Iterator[None]:
     """An exclusive lock on the run folder, so that two processes never train the same run."""
@@ -170,7 +174,7 @@ def _run_lock(run_dir: Path) -> Iterator[None]:
         try:
             fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError as exc:
-            raise RuntimeError(f"{run_dir} is being trained by another process (its .lock is held)") from exc
+            raise RunBusy(f"{run_dir} is being trained by another process (its .lock is held)") from exc
         yield
 
 
@@ -488,6 +492,8 @@ def execute(spec: RunSpec) -> dict[str, Any]:
         spec.run_dir.mkdir(parents=True, exist_ok=True)
         with open(spec.run_dir / "log.txt", "a") as log, redirect_stdout(log), redirect_stderr(log):
             return run_one(spec)
+    except RunBusy as exc:  # the other process owns run.json: recording a failure there would overwrite its status
+        return {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
     except Exception as exc:
         spec.run_dir.mkdir(parents=True, exist_ok=True)
         text = traceback.format_exc()

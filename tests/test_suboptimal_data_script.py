@@ -1,0 +1,88 @@
+"""benchmarks/suboptimal_data.py: the runner command it builds and its summary of run folders (exact values)."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sb3_c2f.benchmark.cli import parser as runner_parser
+
+SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "suboptimal_data.py"
+TASKS = ["C2F/MW-drawer-open-v3", "C2F/MW-button-press-v3"]
+
+
+@pytest.fixture(scope="module")
+def script():
+    spec = importlib.util.spec_from_file_location("c2f_suboptimal_data_script", SCRIPT)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _fake_run(out: Path, task: str, algo: str, seed: int, success: list[float], finished: bool = True) -> None:
+    """A run folder as the runner leaves it: run.json and evaluations.npz (4 eval episodes, steps 0/250/500)."""
+    run_dir = out / algo / f"{task.replace('/', '-')}_{seed + 1}"
+    run_dir.mkdir(parents=True)
+    settings = {"task": task, "algo": algo, "seed": seed, "steps": 500, "eval_every": 250, "eval_episodes": 4,
+                "pretrain": 750, "demos": f"{task.replace('/', '-')}_noisy_4.npz"}  # fmt: skip
+    (run_dir / "run.json").write_text(json.dumps({"settings": settings, "status": "finished" if finished else "x"}))
+    hits = np.array([[i < round(4 * s) for i in range(4)] for s in success], dtype=np.float64)
+    n = len(success)
+    np.savez(
+        run_dir / "evaluations.npz",
+        timesteps=np.array([0, 250, 500][:n]),
+        results=hits,
+        ep_lengths=np.full((n, 4), 100),
+        successes=hits,
+        train_seconds=np.arange(1.0, n + 1),
+        elapsed_seconds=np.arange(1.0, n + 1) * 60,
+    )
+
+
+def test_runner_argv_is_a_valid_runner_command(script):
+    args = script.main.__globals__["argparse"].Namespace(
+        tasks=TASKS, algos=["arsq", "cqn"], runs="runs", workers=1, threads=1, **script.DEFAULTS
+    )
+    parsed = runner_parser().parse_args(script.runner_argv(args, "mixed"))
+    assert (parsed.dataset, parsed.demos, parsed.pretrain, parsed.steps) == ("mixed", 50, 750, 500)
+    assert parsed.out == str(Path("runs") / "ds_mixed") and parsed.seeds == [0, 1] and parsed.tasks == TASKS
+
+
+def test_summary_pairs_runs_and_computes_offline_and_final(script, tmp_path, monkeypatch):
+    out = tmp_path / "ds_noisy"
+    # drawer-open: ARSQ 50% -> 100%, CQN 25% -> 50%; button-press: ARSQ 0% -> 25%, CQN 25% -> 25%
+    _fake_run(out, TASKS[0], "arsq", 0, [0.5, 0.75, 1.0])
+    _fake_run(out, TASKS[0], "cqn", 0, [0.25, 0.25, 0.5])
+    _fake_run(out, TASKS[1], "arsq", 0, [0.0, 0.0, 0.25])
+    _fake_run(out, TASKS[1], "cqn", 0, [0.25, 0.5, 0.25])
+    _fake_run(out, TASKS[1], "arsq", 1, [0.75, 1.0], finished=False)  # unfinished: an offline value only
+    _fake_run(out, TASKS[1], "cqn", 1, [0.5, 0.5, 0.5])
+    _fake_run(out, TASKS[1], "cqn", 2, [1.0, 1.0, 1.0])  # a seed outside --seeds
+    from sb3_c2f.common.demos import save_episodes
+
+    episode = {"observations": np.zeros((3, 2), np.float32), "actions": np.zeros((2, 1), np.float32),
+               "terminations": np.zeros(2, bool), "truncations": np.array([False, True])}  # fmt: skip
+    save_episodes(
+        out / "demos" / f"{TASKS[0].replace('/', '-')}_noisy_4.npz",
+        [{**episode, "rewards": np.array([0.0, r], np.float32)} for r in (1.0, 0.0, 0.0, 1.0)],
+    )
+    monkeypatch.setattr(script, "RESULTS", tmp_path / "results")
+    small = ["--qualities", "noisy", "--algos", "arsq", "cqn", "--demos", "4", "--eval-episodes", "4"]
+    assert script.main(["--summary-only", "--runs", str(tmp_path), "--tasks", *TASKS, *small, "--seeds", "0", "1"]) == 0
+    summary = json.loads((tmp_path / "results" / "suboptimal_data.json").read_text())
+    offline, final = summary["aggregate"]["noisy"]["offline"], summary["aggregate"]["noisy"]["final"]
+    assert offline["pairs"] == 3 and final["pairs"] == 2  # the unfinished run has an offline value only
+    assert offline["mean"] == {"arsq": pytest.approx((0.5 + 0.0 + 0.75) / 3), "cqn": pytest.approx(1 / 3)}
+    assert final["mean"] == {"arsq": pytest.approx(0.625), "cqn": pytest.approx(0.375)}
+    assert final["arsq_minus_cqn"]["mean"] == pytest.approx(0.25)  # (+0.5, 0.0)
+    assert final["arsq_over_cqn"] == pytest.approx(0.625 / 0.375)
+    assert summary["datasets"]["noisy"] == {TASKS[0]: 0.5, TASKS[1]: None}
+    text = (tmp_path / "results" / "suboptimal_data.md").read_text()
+    assert "| noisy | final | 2 | 62% | 38% | +25 pp [" in text
+    assert "--summary-only" not in summary["meta"]["command"]
+    assert f"| noisy | {TASKS[0]} | 50% | 50% (50%) | 100% (100%) | 25% (25%) | 50% (50%) |" in text
+    with pytest.raises(ValueError, match=r"another setting \(pretrain: 750 there, 1000 asked\)"):
+        script.main(["--summary-only", "--runs", str(tmp_path), *small, "--pretrain", "1000"])
