@@ -30,7 +30,7 @@ import numpy as np
 
 from sb3_c2f.benchmark import main as benchmark_main
 from sb3_c2f.benchmark import report
-from sb3_c2f.benchmark.runner import read_json
+from sb3_c2f.benchmark.runner import env_dir_name, read_json
 from sb3_c2f.common.demos import load_episodes
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -62,7 +62,7 @@ def runner_argv(args: argparse.Namespace, quality: str) -> list[str]:
 
 def dataset_success(out: Path, task: str, quality: str, episodes: int) -> float | None:
     """Success rate of the dataset file the runner trained on (sparse reward: return 1 on success)."""
-    path = out / "demos" / f"{task.replace('/', '-')}_{quality}_{episodes}.npz"
+    path = out / "demos" / f"{env_dir_name(task)}_{quality}_{episodes}.npz"
     if not path.exists():
         return None
     return float(np.mean([float(np.sum(ep["rewards"])) > 0 for ep in load_episodes(path)]))
@@ -116,7 +116,7 @@ def compare(rows: list[dict[str, Any]], algos: list[str], phase: str) -> dict[st
 def check_setting(run: report.RunData, args: argparse.Namespace, quality: str) -> None:
     """Refuse to summarise a run folder made with another budget than the one the summary states."""
     expected = {k: getattr(args, k) for k in ("steps", "eval_every", "eval_episodes", "pretrain")}
-    expected["demos"] = f"{run.task.replace('/', '-')}_{quality}_{args.demos}.npz"
+    expected["demos"] = f"{env_dir_name(run.task)}_{quality}_{args.demos}.npz"
     settings = read_json(run.run_dir / "run.json")["settings"]
     diff = {k: (settings.get(k), v) for k, v in expected.items() if settings.get(k) != v}
     if diff:
