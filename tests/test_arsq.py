@@ -297,11 +297,18 @@ def test_dense_state_preset_and_save_load(tmp_path):
     assert (model.tau, model.rl_coef, model.bc_margin, model.learning_rate) == (0.005, 1.0, -1.0, 3e-4)
     assert ARSQ.DENSE_STATE_PRESET["policy_kwargs"]["net_arch"] == [512, 512, 512]  # the override did not leak
     model.learn(30)
+    model.observation_space.seed(0)
     obs = np.stack([model.observation_space.sample() for _ in range(4)])
     before = model.predict(obs, deterministic=True)[0]
     model.save(tmp_path / "dense")
     loaded = ARSQ.load(tmp_path / "dense")
-    np.testing.assert_allclose(loaded.predict(obs, deterministic=True)[0], before)
+    saved, restored = model.policy.state_dict(), loaded.policy.state_dict()
+    assert saved.keys() == restored.keys() and all(th.equal(saved[k], restored[k]) for k in saved)
+    # Same weights, same scores; a greedy choice between two bins whose Q values agree to the last bits may
+    # still flip (a matmul's rounding depends on threads and memory alignment), so the chosen actions'
+    # values are compared, and they must be the original's best.
+    after = loaded.predict(obs, deterministic=True)[0]
+    np.testing.assert_allclose(loaded.q_value(obs, after), model.q_value(obs, before), rtol=1e-5, atol=1e-6)
     assert isinstance(loaded.policy.optimizer, th.optim.Adam) and loaded.policy.alpha == 0.01
     assert isinstance(loaded.policy, ARSQPolicy)
 
