@@ -28,9 +28,11 @@ from typing import Any
 
 import numpy as np
 
+from c2f_envs.datasets import episode_success
 from sb3_c2f.benchmark import main as benchmark_main
 from sb3_c2f.benchmark import report
-from sb3_c2f.benchmark.runner import env_dir_name, read_json
+from sb3_c2f.benchmark.cli import dataset_path
+from sb3_c2f.benchmark.runner import read_json
 from sb3_c2f.common.demos import load_episodes
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -61,11 +63,9 @@ def runner_argv(args: argparse.Namespace, quality: str) -> list[str]:
 
 
 def dataset_success(out: Path, task: str, quality: str, episodes: int) -> float | None:
-    """Success rate of the dataset file the runner trained on (sparse reward: return 1 on success)."""
-    path = out / "demos" / f"{env_dir_name(task)}_{quality}_{episodes}.npz"
-    if not path.exists():
-        return None
-    return float(np.mean([float(np.sum(ep["rewards"])) > 0 for ep in load_episodes(path)]))
+    """Success rate of the dataset file the runner trained on (``None`` if it is not there)."""
+    path = dataset_path(out, task, quality, episodes)
+    return float(np.mean([episode_success(ep) for ep in load_episodes(path)])) if path.exists() else None
 
 
 def run_rows(runs: list[report.RunData], quality: str) -> list[dict[str, Any]]:
@@ -116,7 +116,7 @@ def compare(rows: list[dict[str, Any]], algos: list[str], phase: str) -> dict[st
 def check_setting(run: report.RunData, args: argparse.Namespace, quality: str) -> None:
     """Refuse to summarise a run folder made with another budget than the one the summary states."""
     expected = {k: getattr(args, k) for k in ("steps", "eval_every", "eval_episodes", "pretrain")}
-    expected["demos"] = f"{env_dir_name(run.task)}_{quality}_{args.demos}.npz"
+    expected["demos"] = dataset_path(Path(args.runs), run.task, quality, args.demos).name
     settings = read_json(run.run_dir / "run.json")["settings"]
     diff = {k: (settings.get(k), v) for k, v in expected.items() if settings.get(k) != v}
     if diff:
@@ -142,8 +142,10 @@ def summarise(args: argparse.Namespace) -> dict[str, Any]:
         q: {phase: compare([r for r in rows if r["quality"] == q], args.algos, phase) for phase in ("offline", "final")}
         for q in args.qualities
     }
+    per_algo = {a: [r["run_minutes"] for r in rows if r["algo"] == a] for a in args.algos}
+    minutes = {a: float(np.mean(m)) for a, m in per_algo.items() if m}
     setting = {k: getattr(args, k) for k in ("tasks", "qualities", "algos", *DEFAULTS)}
-    return {"setting": setting, "datasets": datasets, "aggregate": aggregate, "runs": rows}
+    return {"setting": setting, "datasets": datasets, "aggregate": aggregate, "run_minutes": minutes, "runs": rows}
 
 
 def _pct(x: float | None) -> str:
@@ -160,7 +162,9 @@ def markdown(summary: dict[str, Any], command: str) -> str:
         f"0-{s['demos'] - 1}), {s['pretrain']:,} offline updates, then {s['steps']:,} online env steps; success of the "
         f"deterministic policy on {s['eval_episodes']} held-out episodes, seeds {', '.join(map(str, s['seeds']))}. "
         "*offline*: the evaluation after pretraining (step 0); *final*: the last evaluation. State observations, "
-        "the packaged zoo configs (faithful defaults). Per-seed values in brackets.",
+        "the packaged zoo configs (faithful defaults). Per-seed values in brackets. Minutes per run (mean): "
+        + ", ".join(f"{a} {m:.1f}" for a, m in summary["run_minutes"].items())
+        + ".",
         "",
         "## Mean over tasks and seeds",
         "",

@@ -1,27 +1,16 @@
 """benchmarks/cost.py (training cost, GPU-ready) runs on a CPU at tiny shapes and writes its files."""
 
-import importlib.util
 import json
 import os
-from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import pytest
-
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "cost.py"
-
-
-def _cost_module():
-    spec = importlib.util.spec_from_file_location("c2f_cost_script", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from conftest import load_benchmark_script
 
 
 def test_cost_script_measures_every_section_on_cpu(tmp_path):
-    cost = _cost_module()
+    cost = load_benchmark_script("cost")
     results = cost.main(["--quick", "--device", "cpu", "--out", str(tmp_path)])
     update = results["update"]
     for key in ("pixel_cqn", "state_cqn", "state_arsq"):
@@ -46,7 +35,7 @@ def test_cost_script_measures_every_section_on_cpu(tmp_path):
 
 
 def test_cost_script_refuses_cuda_without_a_device(tmp_path, monkeypatch):
-    cost = _cost_module()
+    cost = load_benchmark_script("cost")
     monkeypatch.setattr(cost.th.cuda, "is_available", lambda: False)  # as on a machine without a GPU
     with pytest.raises(SystemExit, match="no CUDA device"):
         cost.main(["--quick", "--device", "cuda", "--out", str(tmp_path)])

@@ -1,25 +1,21 @@
 """benchmarks/suboptimal_data.py: the runner command it builds and its summary of run folders (exact values)."""
 
-import importlib.util
+import argparse
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import load_benchmark_script
 
 from sb3_c2f.benchmark.cli import parser as runner_parser
 
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "suboptimal_data.py"
 TASKS = ["C2F/MW-drawer-open-v3", "C2F/MW-button-press-v3"]
 
 
 @pytest.fixture(scope="module")
 def script():
-    spec = importlib.util.spec_from_file_location("c2f_suboptimal_data_script", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark_script("suboptimal_data")
 
 
 def _fake_run(out: Path, task: str, algo: str, seed: int, success: list[float], finished: bool = True) -> None:
@@ -43,9 +39,7 @@ def _fake_run(out: Path, task: str, algo: str, seed: int, success: list[float], 
 
 
 def test_runner_argv_is_a_valid_runner_command(script):
-    args = script.main.__globals__["argparse"].Namespace(
-        tasks=TASKS, algos=["arsq", "cqn"], runs="runs", workers=1, threads=1, **script.DEFAULTS
-    )
+    args = argparse.Namespace(tasks=TASKS, algos=["arsq", "cqn"], runs="runs", workers=1, threads=1, **script.DEFAULTS)
     parsed = runner_parser().parse_args(script.runner_argv(args, "mixed"))
     assert (parsed.dataset, parsed.demos, parsed.pretrain, parsed.steps) == ("mixed", 50, 750, 500)
     assert parsed.out == str(Path("runs") / "ds_mixed") and parsed.seeds == [0, 1] and parsed.tasks == TASKS
@@ -67,7 +61,10 @@ def test_summary_pairs_runs_and_computes_offline_and_final(script, tmp_path, mon
                "terminations": np.zeros(2, bool), "truncations": np.array([False, True])}  # fmt: skip
     save_episodes(
         out / "demos" / f"{TASKS[0].replace('/', '-')}_noisy_4.npz",
-        [{**episode, "rewards": np.array([0.0, r], np.float32)} for r in (1.0, 0.0, 0.0, 1.0)],
+        [
+            {**episode, "rewards": np.array([0.0, r], np.float32), "infos": {"is_success": np.array([False, r > 0])}}
+            for r in (1.0, 0.0, 0.0, 1.0)
+        ],  # fmt: skip
     )
     monkeypatch.setattr(script, "RESULTS", tmp_path / "results")
     small = ["--qualities", "noisy", "--algos", "arsq", "cqn", "--demos", "4", "--eval-episodes", "4"]

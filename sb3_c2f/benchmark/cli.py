@@ -135,6 +135,18 @@ def demo_file(out: Path, env_id: str, n: int) -> Path:
     return path
 
 
+def dataset_path(out: Path, env_id: str, source: str, n: int) -> Path:
+    """Where :func:`dataset_file` keeps the ``--dataset`` episodes of a task (the file name is a run setting)."""
+    from sb3_c2f.benchmark.runner import env_dir_name
+    from sb3_c2f.common.demos import split_source
+
+    base, select = split_source(source)
+    tag = f"_{select}" if select else ""
+    if base.startswith("minari:"):
+        return out / "demos" / f"{env_dir_name(env_id)}_minari-{base[len('minari:') :].replace('/', '-')}{tag}.npz"
+    return out / "demos" / f"{env_dir_name(env_id)}_{base}{tag}_{n}.npz"
+
+
 def dataset_file(out: Path, env_id: str, source: str, n: int) -> Path:
     """The ``--dataset`` episodes of a task, once, in ``<out>/demos/`` (reused on resume; its name is a setting).
 
@@ -142,18 +154,15 @@ def dataset_file(out: Path, env_id: str, source: str, n: int) -> Path:
         ``minari:<id>`` (the dataset's own episodes), optionally with ``?select=...``
     """
     from c2f_envs.datasets import dataset_episodes
-    from sb3_c2f.benchmark.runner import env_dir_name
     from sb3_c2f.common.demos import resolve_demonstrations, save_episodes, select_episodes, split_source
 
-    base, select = split_source(source)
-    tag = f"_{select}" if select else ""
-    if base.startswith("minari:"):
-        path = out / "demos" / f"{env_dir_name(env_id)}_minari-{base[len('minari:') :].replace('/', '-')}{tag}.npz"
-        if not path.exists():
-            save_episodes(path, resolve_demonstrations(source))
+    path = dataset_path(out, env_id, source, n)
+    if path.exists():
         return path
-    path = out / "demos" / f"{env_dir_name(env_id)}_{base}{tag}_{n}.npz"
-    if not path.exists():
+    base, select = split_source(source)
+    if base.startswith("minari:"):
+        save_episodes(path, resolve_demonstrations(source))
+    else:
         episodes = dataset_episodes(env_id, base, n, seed=0)
         save_episodes(path, episodes if select is None else select_episodes(episodes, select))
     return path
