@@ -21,6 +21,9 @@ Sections (``--sections``):
 - ``throughput``: env steps per second of ``learn()`` on ``C2F/MW-pick-place-v3`` (state; acting,
   env stepping and one update per step included) for CQN, ARSQ and SAC, with the head-to-head
   benchmark's configs (``zoo_configs``) and 10 scripted demos.
+- ``floor`` (computed when ``limits`` and ``update`` both ran): the lowest time each update could take
+  here, its FLOPs at the device's limit (a plain large matmul's rate; pixels: the encoder
+  convolutions' rate), and what the state ratios to SAC would be at that floor.
 - ``profile``: ``torch.profiler`` table of a pixel and a state CQN update, operator self time by
   kind (matmuls, convolutions, normalisations, other ATen ops) and the rest of the wall time
   (Python, autograd engine, dispatch).
@@ -375,6 +378,22 @@ def section_profile(args: argparse.Namespace, device: th.device) -> dict[str, An
     return out
 
 
+def floor(limits: dict[str, float], update: dict[str, Any], gemm_size: int) -> dict[str, Any]:
+    """Each update's FLOPs at the device's limit: the lowest time it could take here, per precision."""
+    ms = update["median_ms"]
+    out: dict[str, Any] = {"floor_ms": {}, "measured_over_floor": {}}
+    for key, gflop in update["gflop_per_update"].items():
+        workload = "encoder_convs" if key.startswith("pixel") else f"matmul_{gemm_size}"
+        for precision, dtype in (("fp32", "float32"), ("bf16", "bfloat16")):
+            if f"{key}/{precision}" in ms:
+                best = gflop / limits[f"{workload}_{dtype}_gflops"] * 1000
+                out["floor_ms"][f"{key}/{precision}"] = best
+                out["measured_over_floor"][f"{key}/{precision}"] = ms[f"{key}/{precision}"] / best
+    sac = ms["state_sac/fp32"]
+    out["state_cqn_floor_over_measured_sac"] = {p: out["floor_ms"][f"state_cqn/{p}"] / sac for p in ("fp32", "bf16")}
+    return out
+
+
 # --- report -------------------------------------------------------------------------------------
 
 
@@ -416,6 +435,32 @@ def markdown(results: dict[str, Any]) -> str:
         lines += ["", "| ratio | value |", "| --- | --- |"]
         lines += [f"| {k} | {v:.2f}x |" for k, v in u["ratios"].items()]
         lines.append("")
+    if "floor" in results:
+        f = results["floor"]
+        lines += [
+            "## Floor: each update's FLOPs at the device's limit",
+            "",
+            "The lowest time an update could take here (state: at the matmul rate above; pixels: at the "
+            "encoder convolutions' rate), and how far the measured time is from it.",
+            "",
+            "| update | fp32 floor ms | measured / floor | bf16 floor ms | measured / floor |",
+            "| --- | --- | --- | --- | --- |",
+        ]
+        for key in dict.fromkeys(k.split("/")[0] for k in f["floor_ms"]):
+            cells = []
+            for name in (f"{key}/fp32", f"{key}/bf16"):  # SAC: fp32 only
+                known = name in f["floor_ms"]
+                cells += [
+                    f"{f['floor_ms'][name]:.1f}" if known else "",
+                    f"{f['measured_over_floor'][name]:.2f}x" if known else "",
+                ]
+            lines.append(f"| {key} | " + " | ".join(cells) + " |")
+        ratio = f["state_cqn_floor_over_measured_sac"]
+        lines += [
+            "",
+            f"State CQN at its floor over SAC as measured: {ratio['fp32']:.2f}x fp32, {ratio['bf16']:.2f}x bf16.",
+            "",
+        ]
     if "act" in results:
         a = results["act"]
         lines += [
@@ -502,6 +547,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for name in args.sections:
         results[name] = sections[name](args, device)
         print(name, json.dumps({k: v for k, v in results[name].items() if k != "rounds_ms"}), flush=True)
+        (out / f"cost_{device.type}.json").write_text(json.dumps(results, indent=2))
+    if "limits" in results and "update" in results:
+        results["floor"] = floor(results["limits"], results["update"], args.gemm_size)
         (out / f"cost_{device.type}.json").write_text(json.dumps(results, indent=2))
     text = markdown(results)
     (out / f"cost_{device.type}.md").write_text(text + "\n")

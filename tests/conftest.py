@@ -58,6 +58,19 @@ class TinyImageEnv(gym.Env):
         return self._obs(), reward, False, self._t >= 10, {}
 
 
+def grid_sample_shift(images: th.Tensor, pad: int = 4) -> th.Tensor:
+    """DrQ-v2's formulation of the random shift (a bilinear grid_sample at pixel centres), a reference
+    for ``sb3_c2f.common.networks.random_shift``: same draw of offsets, float output."""
+    n, _, h, w = images.shape
+    x = th.nn.functional.pad(images.float(), (pad, pad, pad, pad), mode="replicate")
+    eps_h, eps_w = 1.0 / (h + 2 * pad), 1.0 / (w + 2 * pad)
+    ar_h = th.linspace(-1.0 + eps_h, 1.0 - eps_h, h + 2 * pad)[:h]
+    ar_w = th.linspace(-1.0 + eps_w, 1.0 - eps_w, w + 2 * pad)[:w]
+    base = th.stack(th.meshgrid(ar_h, ar_w, indexing="ij")[::-1], dim=-1)
+    shift = th.randint(0, 2 * pad + 1, (n, 1, 1, 2)).float() * th.tensor([2.0 * eps_w, 2.0 * eps_h])
+    return th.nn.functional.grid_sample(x, base.unsqueeze(0) + shift, padding_mode="zeros", align_corners=False)
+
+
 TINY = {
     "learning_starts": 20,
     "batch_size": 8,

@@ -28,10 +28,18 @@ def test_cost_script_measures_every_section_on_cpu(tmp_path):
         kinds = results["profile"][key]["ms_by_kind"]
         assert kinds["convolution" if key.startswith("pixel") else "matmul"] > 0
     assert all(v > 0 for v in results["limits"].values())
+    floor = results["floor"]  # FLOPs at the limits: gflop / (GFLOP/s) in ms
+    assert floor["floor_ms"]["state_cqn/fp32"] == pytest.approx(
+        1000 * update["gflop_per_update"]["state_cqn"] / results["limits"]["matmul_64_float32_gflops"]
+    )
+    assert floor["floor_ms"]["pixel_cqn/bf16"] == pytest.approx(
+        1000 * update["gflop_per_update"]["pixel_cqn"] / results["limits"]["encoder_convs_bfloat16_gflops"]
+    )
+    assert "state_sac/bf16" not in floor["floor_ms"]
     written = json.loads((tmp_path / "cost_cpu.json").read_text())
     assert written["meta"]["args"]["batch"] == 8
     text = (tmp_path / "cost_cpu.md").read_text()
-    assert "## ms per gradient update" in text and "| pixel_cqn |" in text
+    assert "## ms per gradient update" in text and "| pixel_cqn |" in text and "## Floor" in text
 
 
 def test_cost_script_refuses_cuda_without_a_device(tmp_path, monkeypatch):

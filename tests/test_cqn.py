@@ -1,13 +1,16 @@
 """CQN-specific exact checks: critic head, teacher forcing against acting, loss pieces."""
 
+import copy
+
 import numpy as np
 import torch as th
-from conftest import TINY
+from conftest import TINY, TinyImageEnv, grid_sample_shift
 from stable_baselines3.common.logger import configure
 from torch.nn import functional as F
 
 import c2f_envs.toy as toy
 from sb3_c2f import CQN
+from sb3_c2f.common.distributional import project
 from sb3_c2f.cqn.policies import CQNCritic, gather_bins
 
 
@@ -202,3 +205,93 @@ def test_ablations_build_and_train():
         model.pretrain(2)
         action, _ = model.predict(model.observation_space.sample(), deterministic=True)
         assert action.shape == (2,)
+
+
+def plain_logits(critic, features, level, centroid):
+    """One level of a critic written out: each stream's trunks and MLP, heads, ``V + A - mean_bins(A)``."""
+    n, levels = features.shape[0], critic.levels
+    one_hot = th.eye(levels)[level].expand(n, levels)
+    hidden = [s.body(th.cat([s.trunks(features), centroid, one_hot], -1)) for s in critic_streams(critic)]
+    adv = critic.advantage(hidden[0]).view(n, critic.action_dim, critic.bins, critic.num_atoms)
+    value = critic.value(hidden[-1]).view(n, critic.action_dim, 1, critic.num_atoms)
+    return value + adv - adv.mean(dim=2, keepdim=True)  # [N, D, B, atoms]
+
+
+def critic_streams(critic):
+    return [critic.advantage_stream] + ([critic.value_stream] if critic.value_stream is not None else [])
+
+
+def plain_cqn_loss(model, policy, data):
+    """The CQN loss of one batch with ``policy``'s networks, without the update's shortcuts: DrQ-v2's
+    grid_sample shift, one critic call per level (teacher forcing by an explicit zoom), the target's
+    zoom-in by argmax. The BC term is ``model._bc_loss``, checked against the authors' formula above."""
+    bins, support = policy.bins, policy.support
+    keys = policy.image_keys
+
+    def shifted(observations):  # rounded: the bilinear weights at pixel centres are 1 up to float error
+        return {k: grid_sample_shift(v).round() if k in keys else v for k, v in observations.items()}
+
+    obs, next_obs = shifted(data.observations), shifted(data.next_observations)
+    features, next_features = policy.extract(obs), policy.extract(next_obs)
+    act_idx = policy.c2f.encode(data.actions)  # [N, L, D]
+    n, levels, dims = act_idx.shape
+    logits, next_logits = [], []
+    low, width = th.full((n, dims), -1.0), th.full((n, dims), 2.0)
+    next_low, next_width = low.clone(), width.clone()
+    for level in range(levels):
+        logits.append(plain_logits(policy.critic, features, level, low + width / 2))
+        width = width / bins
+        low = low + act_idx[:, level] * width
+        with th.no_grad():
+            q = F.softmax(plain_logits(policy.critic, next_features, level, next_low + next_width / 2), -1) @ support
+            top2 = q.topk(2, dim=-1).values
+            assert (top2[..., 0] - top2[..., 1] > 1e-4).all()  # no near-flat bins: no random tie-break
+            chosen = q.argmax(-1)
+            target_logits = plain_logits(policy.critic_target, next_features, level, next_low + next_width / 2)
+            next_logits.append(target_logits.gather(2, chosen.view(n, dims, 1, 1).expand(-1, -1, 1, support.numel())))
+            next_width = next_width / bins
+            next_low = next_low + chosen * next_width
+    logits = th.stack(logits, 1)  # [N, L, D, B, atoms]
+    next_probs = F.softmax(th.stack(next_logits, 1).squeeze(3), -1)  # [N, L, D, atoms]
+    discount = (data.discounts * (1 - data.dones)).view(n, 1, 1).expand(n, levels, dims).reshape(-1)
+    reward = data.rewards.view(n, 1, 1).expand(n, levels, dims).reshape(-1)
+    target = project(next_probs.reshape(-1, support.numel()), support, reward, discount).view(n, levels, dims, -1)
+    taken = logits.gather(3, act_idx.view(n, levels, dims, 1, 1).expand(-1, -1, -1, 1, support.numel())).squeeze(3)
+    rl_loss = -(target * F.log_softmax(taken, -1)).sum(-1).mean()
+    return model.rl_coef * rl_loss + model.bc_coef * model._bc_loss(logits, act_idx, data.is_demo)
+
+
+def test_pixel_update_equals_a_plain_reference_update_on_a_fixed_batch():
+    """The update's shortcuts (integer-crop shift on uint8, teacher forcing in one pass, trunks once
+    per observation, gathers) change no loss and no gradient."""
+    model = CQN(
+        "MultiInputPolicy",
+        TinyImageEnv(dict_obs=True, size=20),
+        **{
+            **TINY,
+            "learning_starts": 40,
+            "policy_kwargs": {"net_arch": [16], "features_extractor_kwargs": {"cnn_channels": (4, 4, 4, 4)}},
+        },
+        seed=0,
+    )
+    model.set_logger(configure(None, []))
+    model.learn(40)  # fills the buffer, no update
+    for p in model.policy.critic.parameters():
+        p.data.normal_(0, 0.5)  # no flat bins, heads not zero
+    model.policy.critic_target.load_state_dict(model.policy.critic.state_dict())
+    for p in model.policy.critic_target.parameters():
+        p.data.add_(0.1 * th.randn_like(p))  # a target that differs from the online critic
+    data = model.replay_buffer.sample(8)
+    data = data._replace(is_demo=th.arange(8) % 3 == 0)  # BC rows among them
+    assert data.observations["front"].dtype == th.uint8
+    reference = copy.deepcopy(model.policy)
+    th.manual_seed(7)
+    loss = model._update(data)["loss"]
+    th.manual_seed(7)  # the same shifts
+    expected = plain_cqn_loss(model, reference, data)
+    expected.backward()
+    th.testing.assert_close(loss, expected.detach(), rtol=1e-5, atol=1e-6)
+    params = [*model.policy.features_extractor.parameters(), *model.policy.critic.parameters()]
+    ref_params = [*reference.features_extractor.parameters(), *reference.critic.parameters()]
+    for p, r in zip(params, ref_params, strict=True):  # to 1e-4 of each gradient's largest entry
+        th.testing.assert_close(p.grad, r.grad, rtol=1e-4, atol=1e-4 * r.grad.abs().max().item())

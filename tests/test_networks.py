@@ -5,6 +5,7 @@ import itertools
 import numpy as np
 import pytest
 import torch as th
+from conftest import grid_sample_shift
 from gymnasium import spaces
 from torch import nn
 
@@ -26,8 +27,18 @@ def test_random_shift_is_an_integer_crop_of_the_padded_image():
     padded = th.nn.functional.pad(images, (4, 4, 4, 4), mode="replicate")
     for i in range(16):
         crops = [padded[i, :, dy : dy + 20, dx : dx + 20] for dy in range(9) for dx in range(9)]
-        assert min((c - shifted[i]).abs().max().item() for c in crops) < 1e-5
+        assert min((c - shifted[i]).abs().max().item() for c in crops) == 0.0  # exact
     assert not th.allclose(shifted, images)  # some sample moved
+
+
+def test_random_shift_equals_drq_grid_sample_and_keeps_uint8():
+    images = th.randint(0, 256, (32, 9, 21, 17), dtype=th.uint8)  # frame-stacked, not square
+    th.manual_seed(3)
+    shifted = random_shift(images, pad=4)
+    th.manual_seed(3)  # the same offsets
+    reference = grid_sample_shift(images, pad=4)
+    assert shifted.dtype == th.uint8 and shifted.shape == images.shape
+    assert th.allclose(shifted.float(), reference, atol=1e-3)
 
 
 def test_augment_only_touches_images():
