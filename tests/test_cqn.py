@@ -208,17 +208,15 @@ def test_ablations_build_and_train():
 
 
 def plain_logits(critic, features, level, centroid):
-    """One level of a critic written out: each stream's trunks and MLP, heads, ``V + A - mean_bins(A)``."""
+    """One level of a two-stream critic written out: each stream's trunks and MLP, heads, ``V + A - mean_bins(A)``."""
     n, levels = features.shape[0], critic.levels
     one_hot = th.eye(levels)[level].expand(n, levels)
-    hidden = [s.body(th.cat([s.trunks(features), centroid, one_hot], -1)) for s in critic_streams(critic)]
-    adv = critic.advantage(hidden[0]).view(n, critic.action_dim, critic.bins, critic.num_atoms)
-    value = critic.value(hidden[-1]).view(n, critic.action_dim, 1, critic.num_atoms)
+    adv_stream, value_stream = critic.advantage_stream, critic.value_stream
+    h_adv = adv_stream.body(th.cat([adv_stream.trunks(features), centroid, one_hot], -1))
+    h_value = value_stream.body(th.cat([value_stream.trunks(features), centroid, one_hot], -1))
+    adv = critic.advantage(h_adv).view(n, critic.action_dim, critic.bins, critic.num_atoms)
+    value = critic.value(h_value).view(n, critic.action_dim, 1, critic.num_atoms)
     return value + adv - adv.mean(dim=2, keepdim=True)  # [N, D, B, atoms]
-
-
-def critic_streams(critic):
-    return [critic.advantage_stream] + ([critic.value_stream] if critic.value_stream is not None else [])
 
 
 def plain_cqn_loss(model, policy, data):

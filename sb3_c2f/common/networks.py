@@ -206,9 +206,8 @@ def random_shift(images: th.Tensor, pad: int = 4) -> th.Tensor:
     DrQ-v2 writes this as a bilinear ``grid_sample`` whose sampling points fall on pixel centres;
     here it is the exact integer crop that computes: one ``gather`` at clamped pixel coordinates
     (clamping is the replicate padding). It keeps the input's dtype, so uint8 images are cropped
-    before SB3 turns them into floats (3x faster than ``grid_sample`` on a batch of 84x84 images
-    on this project's CPU). The offsets are drawn as in the ``grid_sample`` form (one ``randint``
-    of shape ``[N, 1, 1, 2]``, x then y), so a seed gives the same shifts in both.
+    before SB3 turns them into floats. The offsets are drawn as in the ``grid_sample`` form (one
+    ``randint`` of shape ``[N, 1, 1, 2]``, x then y), so a seed gives the same shifts in both.
 
     :param images: ``[N, C, H, W]`` images, any dtype
     :param pad: largest shift in pixels
