@@ -3,14 +3,21 @@
 1. ``finereach``: sparse-reward precision reaching (``C2F/FineReach-v0``) from 50 scripted
    demos. CQN (3 levels x 5 bins) against the single-level variant with the same 5 bins per
    level (the paper's Table 1a claim: coarse-to-fine resolution matters).
-2. ``pendulum``: CQN without demos on dense-reward ``Pendulum-v1``.
-3. ``metaworld``: CQN with 10 scripted demos on sparse Meta-World tasks (state observations), the
+2. ``precision``: the one-step ``C2F/Precision-v0`` (hit a target given in the observation within
+   ``--tolerance`` in each of ``--dim`` dimensions) from exact demos, at CQN's defaults but for the
+   issue's batch and learning rate (issue 27): 3 x 5 against 1 x 5, ``pretrain`` then online steps,
+   success of the deterministic policy on 300 held-out targets.
+3. ``pendulum``: CQN without demos on dense-reward ``Pendulum-v1``.
+4. ``metaworld``: CQN with 10 scripted demos on sparse Meta-World tasks (state observations), the
    same explicit settings whatever the library defaults are, so that two versions of the code can
    be compared (run it with ``PYTHONPATH`` pointing at an older checkout for the "before" side).
 
 Usage::
 
     python benchmarks/learning.py --task finereach --seeds 0 1 2
+    python benchmarks/learning.py --task precision --seeds 0 1
+    python benchmarks/learning.py --task precision --seeds 0 --levels 3 \
+        --cqn-kwargs '{"policy_kwargs": {"trunk_bias": false}}' --tag authors_trunks
     python benchmarks/learning.py --task pendulum --seeds 0 1
     python benchmarks/learning.py --task pendulum-random --seeds 0 1   # random-policy reference
     python benchmarks/learning.py --task metaworld --seeds 0 1 --tag after
@@ -35,6 +42,7 @@ from stable_baselines3.common.evaluation import evaluate_policy
 
 import c2f_envs.toy as toy
 from sb3_c2f import CQN
+from sb3_c2f.common.precision import hardware_info
 
 RESULTS = Path(__file__).parent / "results"
 
@@ -95,6 +103,52 @@ def run_finereach(seed: int, levels: int, bins: int, args: argparse.Namespace) -
         "final_success": curve[-1]["success"],
         "wall_s": round(time.perf_counter() - start, 1),
         "relabelled_episodes": model.replay_buffer.n_relabelled,
+    }
+
+
+def precision_success(model: CQN, n_targets: int, env_kwargs: dict[str, Any]) -> float:
+    """Deterministic success on the held-out targets of reset seeds ``0 .. n_targets - 1``
+    (the demos use seeds from 100,000 on)."""
+    env = gym.make(toy.PRECISION_ID, **env_kwargs)
+    wins = 0
+    for i in range(n_targets):
+        obs, _ = env.reset(seed=i)
+        action, _ = model.predict(obs, deterministic=True)
+        wins += bool(env.step(action)[4]["is_success"])
+    return wins / n_targets
+
+
+def run_precision(seed: int, levels: int, args: argparse.Namespace) -> dict[str, Any]:
+    env_kwargs = {"dim": args.dim, "tolerance": args.tolerance}
+    env = gym.make(toy.PRECISION_ID, **env_kwargs)
+    model = CQN(
+        "MlpPolicy",
+        env,
+        levels=levels,
+        bins=5,
+        demonstrations=toy.precision_demos(args.demos, seed=100_000, **env_kwargs),
+        learning_starts=100,
+        batch_size=128,
+        demo_batch_size=128,
+        learning_rate=3e-4,
+        seed=seed,
+        **json.loads(args.cqn_kwargs),
+    )
+    start = time.perf_counter()
+    model.pretrain(args.pretrain_steps)
+    curve = [{"env_steps": 0, "success": precision_success(model, args.eval_episodes, env_kwargs)}]
+    print("precision", levels, seed, curve[-1], flush=True)
+    model.learn(args.timesteps)
+    curve.append(
+        {"env_steps": model.num_timesteps, "success": precision_success(model, args.eval_episodes, env_kwargs)}
+    )
+    return {
+        "seed": seed,
+        "levels": levels,
+        "bins": 5,
+        "curve": curve,
+        "final_success": curve[-1]["success"],
+        "wall_s": round(time.perf_counter() - start, 1),
     }
 
 
@@ -159,14 +213,19 @@ def run_pendulum(seed: int, args: argparse.Namespace) -> dict[str, Any]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--task", choices=["finereach", "pendulum", "pendulum-random", "metaworld"], required=True)
+    parser.add_argument(
+        "--task", choices=["finereach", "precision", "pendulum", "pendulum-random", "metaworld"], required=True
+    )
     parser.add_argument("--envs", nargs="+", default=["C2F/MW-drawer-open-v3", "C2F/MW-button-press-v3"])
     parser.add_argument("--tag", default="", help="suffix of the results file, e.g. before / after")
     parser.add_argument("--cqn-kwargs", default="{}", help="metaworld: extra CQN arguments as a JSON object")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--timesteps", type=int, default=None)
     parser.add_argument("--pretrain-steps", type=int, default=3000)
-    parser.add_argument("--demos", type=int, default=50)
+    parser.add_argument("--demos", type=int, default=None, help="finereach 50, precision 1000, metaworld 10")
+    parser.add_argument("--levels", type=int, nargs="+", default=[3, 1], help="finereach/precision: CQN levels")
+    parser.add_argument("--dim", type=int, default=3, help="precision: action dimensions")
+    parser.add_argument("--tolerance", type=float, default=0.03, help="precision: success window per dimension")
     parser.add_argument("--eval-episodes", type=int, default=None)
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args()
@@ -180,13 +239,23 @@ def main() -> None:
     if args.task == "finereach":
         args.timesteps = args.timesteps or 4000
         args.eval_episodes = args.eval_episodes or 50
+        args.demos = args.demos or 50
         for seed in args.seeds:
-            for levels in (3, 1):
+            for levels in args.levels:
                 todo.append(({"seed": seed, "levels": levels}, lambda s=seed, n=levels: run_finereach(s, n, 5, args)))
-    elif args.task == "metaworld":
+    elif args.task == "precision":
+        args.timesteps = args.timesteps or 1500
+        args.eval_episodes = args.eval_episodes or 300
+        args.demos = args.demos or 1000
+        for seed in args.seeds:
+            for levels in args.levels:
+                todo.append(({"seed": seed, "levels": levels}, lambda s=seed, n=levels: run_precision(s, n, args)))
+    if args.task != "precision":
+        args.dim = args.tolerance = None
+    if args.task == "metaworld":
         args.timesteps = args.timesteps or 6000
         args.eval_episodes = args.eval_episodes or 25
-        args.demos = 10 if args.demos == 50 else args.demos
+        args.demos = args.demos or 10
         for env_id in args.envs:
             for seed in args.seeds:
                 todo.append(({"env_id": env_id, "seed": seed}, lambda e=env_id, s=seed: run_metaworld(e, s, args)))
@@ -229,13 +298,14 @@ def pendulum_random(args: argparse.Namespace) -> dict[str, Any]:
 
 def summarise(task: str, runs: list[dict[str, Any]]) -> dict[str, Any]:
     """Per-variant means over the runs in a results file."""
-    if task == "finereach":
+    if task in ("finereach", "precision"):
         return {
             f"{levels}x5": {
                 "final_success_mean": float(np.mean([r["final_success"] for r in mine])),
                 "final_success_per_seed": [r["final_success"] for r in mine],
+                "after_pretrain_per_seed": [r["curve"][0]["success"] for r in mine],
             }
-            for levels in (3, 1)
+            for levels in sorted({r["levels"] for r in runs}, reverse=True)
             if (mine := [r for r in runs if r["levels"] == levels])
         }
     if task == "metaworld":
@@ -259,7 +329,7 @@ def _matches(run: dict[str, Any], key: dict[str, Any]) -> bool:
 
 
 #: Arguments that must match for runs to share a results file (not the seeds, envs or threads).
-SETTINGS = ("task", "tag", "cqn_kwargs", "timesteps", "pretrain_steps", "demos", "eval_episodes")
+SETTINGS = ("task", "tag", "cqn_kwargs", "timesteps", "pretrain_steps", "demos", "eval_episodes", "dim", "tolerance")
 
 
 def check_settings(path: Path, args: argparse.Namespace) -> None:
@@ -290,17 +360,30 @@ def merge_run(path: Path, args: argparse.Namespace, key: dict[str, Any], result:
         write_results(path, args, runs, summarise(args.task, runs))
 
 
+def git_commit(folder: Path) -> str | None:
+    """The commit checked out where the code ran (None outside a git checkout)."""
+    import subprocess
+
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=folder, capture_output=True, text=True, check=True)
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return out.stdout.strip()
+
+
 def write_results(path: Path, args: argparse.Namespace, runs: list[dict[str, Any]], summary: dict[str, Any]) -> None:
     import sb3_c2f
     from sb3_c2f.common.utils import atomic_write
 
     out = {
         "task": args.task,
-        "args": {k: v for k, v in vars(args).items() if k not in ("seeds", "envs")},
+        "args": {k: v for k, v in vars(args).items() if k not in ("seeds", "envs", "levels")},
         "summary": summary,
         "runs": runs,
         "torch_threads": th.get_num_threads(),
         "sb3_c2f_path": str(Path(sb3_c2f.__file__).parent),
+        "commit": git_commit(Path(sb3_c2f.__file__).parent),
+        "hardware": hardware_info(),
     }
     data = json.dumps(out, indent=2).encode()
 

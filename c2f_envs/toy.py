@@ -7,6 +7,13 @@ move must be accurate to 0.1 in action units. A single level of 5 bins moves the
 fixed lattice of spacing 0.04 around its start, so at best 25% of 2-D targets are reachable
 (``(2 * 0.01 / 0.04) ** 2``); three levels of 5 bins (a 0.016 action grid) reach every target.
 This is the kind of task where coarse-to-fine resolution matters (CQN paper, Table 1a).
+
+``C2F/Precision-v0``: one step per episode. The observation is the target ``t``, drawn uniformly in
+``[-0.8, 0.8]^D``; the action is the guess. Reward 1 (and termination) when ``|a_d - t_d| <
+tolerance`` in every dimension, else 0 and the episode is truncated. The demos act exactly on
+target, so the task is nearly supervised: it checks that the network resolves the target to the
+finest level. With ``tolerance=0.03`` a single level of 5 bins (centroids 0.4 apart) hits almost
+never, three levels (a 0.016 grid) every time.
 """
 
 from __future__ import annotations
@@ -23,6 +30,8 @@ from c2f_envs.registration import register_task
 
 #: The Gymnasium id of :class:`FineReachEnv`.
 FINE_REACH_ID = "C2F/FineReach-v0"
+#: The Gymnasium id of :class:`PrecisionEnv`.
+PRECISION_ID = "C2F/Precision-v0"
 
 
 class FineReachEnv(gym.Env):
@@ -148,9 +157,64 @@ def fine_reach_demos(n_episodes: int, seed: int = 0, **env_kwargs: Any) -> list[
     return episodes
 
 
+class PrecisionEnv(gym.Env):
+    """One-step precision task: hit a target given in the observation (see the module docstring).
+
+    :param dim: number of action dimensions ``D``
+    :param tolerance: success when ``|a_d - t_d| < tolerance`` in every dimension
+    :param target_range: targets are drawn uniformly in ``[-target_range, target_range]^D``
+    """
+
+    metadata: dict[str, Any] = {"render_modes": [], "render_fps": 1}
+
+    def __init__(self, dim: int = 3, tolerance: float = 0.03, target_range: float = 0.8, render_mode: None = None):
+        if not 0.0 < target_range <= 1.0:
+            raise ValueError(f"target_range must be in (0, 1] (actions are in [-1, 1]), got {target_range}")
+        self.render_mode = render_mode
+        self.dim, self.tolerance, self.target_range = dim, tolerance, target_range
+        self.observation_space = spaces.Box(-1.0, 1.0, shape=(dim,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(dim,), dtype=np.float32)
+        self._target = np.zeros(dim, dtype=np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        self._target = self.np_random.uniform(-self.target_range, self.target_range, self.dim).astype(np.float32)
+        return self._target.copy(), {"is_success": False}
+
+    def step(self, action: np.ndarray):
+        action = np.clip(np.asarray(action, dtype=np.float64).reshape(self.dim), -1.0, 1.0)
+        success = bool(np.all(np.abs(action - self._target) < self.tolerance))
+        # A miss ends the episode by truncation (the registered one-step time limit), a hit by termination.
+        return self._target.copy(), float(success), success, False, {"is_success": success}
+
+    def expert_action(self) -> np.ndarray:
+        """The target itself."""
+        return self._target.copy()
+
+
+def precision_demos(n_episodes: int, seed: int = 0, **env_kwargs: Any) -> list[Episode]:
+    """``n_episodes`` one-step episodes of ``C2F/Precision-v0`` acting exactly on target.
+
+    Reset seeds ``seed, seed + 1, ...``; the benchmark evaluates on seeds below 100,000 and draws demos above.
+    """
+    from c2f_envs.demos import record_episode
+
+    env_kwargs.pop("frame_stack", None)
+    env = gym.make(PRECISION_ID, **env_kwargs)
+    base = env.unwrapped
+    assert isinstance(base, PrecisionEnv)
+    episodes = []
+    for ep_seed in range(seed, seed + n_episodes):
+        env.reset(seed=ep_seed)
+        episodes.append(record_episode(env, ep_seed, base.expert_action()[None]))
+    env.close()
+    return episodes
+
+
 def register_toy_envs() -> None:
     """Register the toy tasks (idempotent); like every ``C2F/*`` id they take ``frame_stack=K``."""
     register_task(FINE_REACH_ID, "c2f_envs.toy:FineReachEnv", max_episode_steps=50)
+    register_task(PRECISION_ID, "c2f_envs.toy:PrecisionEnv", max_episode_steps=1)
 
 
 register_toy_envs()

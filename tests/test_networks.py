@@ -68,8 +68,26 @@ def test_features_extractor_is_the_encoder_and_trunks_belong_to_the_networks():
     assert len(ext.encoders) == 2  # one CNN per camera
     trunks = Trunks(ext.part_dims, 8)
     assert trunks(out).shape == (2, 24) and trunks.output_dim == 24
-    assert all(layer[0].bias is None for layer in trunks.layers)  # Linear(no bias) -> LayerNorm -> Tanh
+    assert all(layer[0].bias is not None for layer in trunks.layers)  # Linear -> LayerNorm -> Tanh
+    assert all(layer[0].bias is None for layer in Trunks(ext.part_dims, 8, bias=False).layers)  # the authors'
     assert Trunks(ext.part_dims, None)(out) is out
+
+
+@pytest.mark.parametrize("ensemble", [False, True])
+def test_trunks_without_bias_lose_the_norm_of_their_input_and_with_bias_keep_it(ensemble):
+    """Issue 27: ``LayerNorm(W x)`` equals ``LayerNorm(W c x)`` for ``c > 0`` (only the LayerNorm's eps
+    tells them apart), so a bias-free trunk cannot tell a target from half of it."""
+    from sb3_c2f.arsq.policies import EnsembleTrunks
+
+    th.manual_seed(0)
+    x = th.rand(64, 3) * 1.6 - 0.8
+    for bias, blind in ((False, True), (True, False)):
+        trunk = EnsembleTrunks(2, [3], 64, bias=bias) if ensemble else Trunks([3], 64, bias=bias)
+        with th.no_grad():
+            for p in trunk.parameters():
+                p.normal_()  # a trained trunk: non-zero biases (they start at zero)
+        gap = (trunk(x) - trunk(0.5 * x)).abs().max().item()
+        assert (gap < 0.05) == blind, (bias, gap)
 
 
 def test_channel_layer_norm_normalises_each_pixel_over_channels():

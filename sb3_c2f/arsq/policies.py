@@ -47,21 +47,25 @@ def _choose(scores: th.Tensor, gumbel: th.Tensor | None) -> th.Tensor:
 
 
 class EnsembleTrunks(nn.Module):
-    """Feature trunks of ``E`` networks: per feature part ``Linear(no bias) -> LayerNorm -> Tanh``,
+    """Feature trunks of ``E`` networks: per feature part ``Linear -> LayerNorm -> Tanh``,
     separate weights per member (:class:`~sb3_c2f.common.networks.Trunks`, batched over members).
 
     :param n_members: ``E``
     :param part_dims: widths of the parts of the encoder features
     :param trunk_dim: output width per part, or None for no trunk (the features themselves)
+    :param bias: a bias in each linear layer (False: the authors' trunks, blind to the norm of a part)
     """
 
-    def __init__(self, n_members: int, part_dims: list[int], trunk_dim: int | None) -> None:
+    def __init__(self, n_members: int, part_dims: list[int], trunk_dim: int | None, bias: bool = True) -> None:
         super().__init__()
         self.n_members, self.part_dims, self.trunk_dim = n_members, list(part_dims), trunk_dim
         dims = [] if trunk_dim is None else self.part_dims
         self.weights = nn.ParameterList(nn.Parameter(th.empty(n_members, d, trunk_dim or 0)) for d in dims)
         for weight in self.weights:
             _orthogonal_(weight)
+        self.biases = nn.ParameterList(
+            nn.Parameter(th.zeros(n_members, 1, trunk_dim or 0)) for _ in (dims if bias else [])
+        )
         self.norm_weights = nn.ParameterList(nn.Parameter(th.ones(n_members, 1, trunk_dim or 0)) for _ in dims)
         self.norm_biases = nn.ParameterList(nn.Parameter(th.zeros(n_members, 1, trunk_dim or 0)) for _ in dims)
         self.output_dim = sum(self.part_dims) if trunk_dim is None else trunk_dim * len(self.part_dims)
@@ -71,9 +75,12 @@ class EnsembleTrunks(nn.Module):
         if self.trunk_dim is None:
             return features.unsqueeze(0).expand(self.n_members, *features.shape)
         parts = th.split(features, self.part_dims, dim=-1)
+        linear = [th.matmul(part, weight) for part, weight in zip(parts, self.weights, strict=True)]
+        if len(self.biases):
+            linear = [x + bias for x, bias in zip(linear, self.biases, strict=True)]
         out = [
-            th.tanh(th.addcmul(bias, F.layer_norm(th.matmul(part, weight), (self.trunk_dim,)), scale))
-            for part, weight, scale, bias in zip(parts, self.weights, self.norm_weights, self.norm_biases, strict=True)
+            th.tanh(th.addcmul(shift, F.layer_norm(x, (self.trunk_dim,)), scale))
+            for x, scale, shift in zip(linear, self.norm_weights, self.norm_biases, strict=True)
         ]
         return out[0] if len(out) == 1 else th.cat(out, dim=-1)
 
@@ -166,6 +173,7 @@ class ValueEnsemble(_EnsembleMLP):
     :param activation_fn: activation
     :param layer_norm: LayerNorm after each hidden linear
     :param n_members: ``E``
+    :param trunk_bias: a bias in the trunks' linear layers
     """
 
     def __init__(
@@ -176,8 +184,9 @@ class ValueEnsemble(_EnsembleMLP):
         activation_fn: type[nn.Module] = nn.SiLU,
         layer_norm: bool = True,
         n_members: int = 2,
+        trunk_bias: bool = True,
     ) -> None:
-        trunks = EnsembleTrunks(n_members, part_dims, trunk_dim)
+        trunks = EnsembleTrunks(n_members, part_dims, trunk_dim, trunk_bias)
         super().__init__(n_members, trunks.output_dim, net_arch, activation_fn, layer_norm)
         self.trunks = trunks
         self.head_weight = nn.Parameter(th.zeros(n_members, self.hidden_dim, 1))
@@ -224,6 +233,7 @@ class AdvantageEnsemble(_EnsembleMLP):
     :param n_members: ``E`` (2: the two advantage networks of ARSQ)
     :param position_input: add ``one-hot(p)`` to the input (this project's first version)
     :param group_of_position: ``[P]`` long, the backbone of each position (default: one backbone)
+    :param trunk_bias: a bias in the trunks' linear layers
     """
 
     group_of_position: th.Tensor
@@ -241,10 +251,11 @@ class AdvantageEnsemble(_EnsembleMLP):
         n_members: int = 2,
         position_input: bool = False,
         group_of_position: th.Tensor | None = None,
+        trunk_bias: bool = True,
     ) -> None:
         groups = th.zeros(n_positions, dtype=th.long) if group_of_position is None else group_of_position.long()
         n_groups = int(groups.max()) + 1
-        trunks = EnsembleTrunks(n_members * n_groups, part_dims, trunk_dim)
+        trunks = EnsembleTrunks(n_members * n_groups, part_dims, trunk_dim, trunk_bias)
         n_pos_inputs = n_positions if position_input else 0
         super().__init__(
             n_members * n_groups, trunks.output_dim + action_dim + n_pos_inputs, net_arch, activation_fn, layer_norm
@@ -340,6 +351,8 @@ class ARSQPolicy(C2FPolicy):
         compares it with 0, the plain position-by-position loop); larger values grow the rows as
         ``B^k`` and were slower than 1 on this project's CPU during development.
     :param trunk_dim: width of each network's feature trunks (authors: 64; None: no trunk)
+    :param trunk_bias: a bias in the trunks' linear layers (False: the authors' trunks, blind to the
+        norm of a small state; see :class:`~sb3_c2f.common.networks.Trunks`)
     :param position_input: feed ``one-hot(position)`` to the advantage backbone as well (this
         project's first version); the authors' network tells positions apart by their heads only
     :param dim_conditioning: ``False`` is the paper's "w/o Dim Cond." ablation (section 5.4): each
@@ -372,6 +385,7 @@ class ARSQPolicy(C2FPolicy):
         dims_outer: bool = False,
         lookahead: int = 1,
         trunk_dim: int | None = 64,
+        trunk_bias: bool = True,
         position_input: bool = False,
         dim_conditioning: bool = True,
         backbone: str = "shared",
@@ -389,6 +403,7 @@ class ARSQPolicy(C2FPolicy):
             levels=levels,
             bins=bins,
             trunk_dim=trunk_dim,
+            trunk_bias=trunk_bias,
             features_extractor_class=features_extractor_class,
             features_extractor_kwargs=features_extractor_kwargs,
             normalize_images=normalize_images,
@@ -425,7 +440,9 @@ class ARSQPolicy(C2FPolicy):
 
         parts = part_dims_of(self.features_extractor)
         groups = {"shared": None, "level": level_of, "separate": self.positions}[backbone]
-        self.value_net = ValueEnsemble(parts, trunk_dim, self.value_net_arch, activation_fn, layer_norm)
+        self.value_net = ValueEnsemble(
+            parts, trunk_dim, self.value_net_arch, activation_fn, layer_norm, trunk_bias=trunk_bias
+        )
         self.advantage_net = AdvantageEnsemble(
             parts,
             trunk_dim,
@@ -437,6 +454,7 @@ class ARSQPolicy(C2FPolicy):
             layer_norm,
             position_input=position_input,
             group_of_position=groups,
+            trunk_bias=trunk_bias,
         )
         self.value_net_target = copy.deepcopy(self.value_net).requires_grad_(False)
         self.advantage_net_target = copy.deepcopy(self.advantage_net).requires_grad_(False)

@@ -39,7 +39,7 @@ def mlp(
 
 
 class Trunks(nn.Module):
-    """Feature trunks of one network: ``Linear(no bias) -> LayerNorm -> Tanh`` per part, concatenated.
+    """Feature trunks of one network: ``Linear -> LayerNorm -> Tanh`` per part, concatenated.
 
     Each network (every CQN critic stream, every ARSQ value and advantage network, and each of
     their target copies) owns its trunks, as in the authors' code; only the camera encoder is shared.
@@ -47,11 +47,18 @@ class Trunks(nn.Module):
     (:attr:`C2FFeaturesExtractor.part_dims`). ``trunk_dim=None`` passes the features through
     unchanged (ARSQ's dense-state setting, appendix B.3).
 
+    Why the linear has a bias (``bias=True``, as in DrQ-v2's trunk; the authors' CQN and ARSQ code
+    leave it out): without one, ``LayerNorm(W x)`` is the same for ``x`` and ``c * x`` for every
+    ``c > 0``, so the trunk keeps only the direction of each part and drops its norm. On a small
+    state that is a lost degree of freedom: CQN could not tell a target ``t`` from ``t / 2`` and fell
+    from 0.98 to 0.09 success on ``C2F/Precision-v0`` (issue 27, ``docs/faithful.md``).
+
     :param part_dims: widths of the parts of the features, in order
     :param trunk_dim: output width per part (CQN: 64), or None for no trunk
+    :param bias: a bias in each trunk's linear layer (False: the authors' scale-invariant trunk)
     """
 
-    def __init__(self, part_dims: Sequence[int], trunk_dim: int | None = 64) -> None:
+    def __init__(self, part_dims: Sequence[int], trunk_dim: int | None = 64, bias: bool = True) -> None:
         super().__init__()
         self.part_dims = [int(d) for d in part_dims]
         self.trunk_dim = trunk_dim
@@ -59,7 +66,7 @@ class Trunks(nn.Module):
             []
             if trunk_dim is None
             else [
-                nn.Sequential(nn.Linear(d, trunk_dim, bias=False), nn.LayerNorm(trunk_dim), nn.Tanh())
+                nn.Sequential(nn.Linear(d, trunk_dim, bias=bias), nn.LayerNorm(trunk_dim), nn.Tanh())
                 for d in self.part_dims
             ]
         )

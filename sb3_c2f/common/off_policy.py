@@ -44,6 +44,7 @@ from sb3_c2f.common.demos import (
 )
 from sb3_c2f.common.networks import augment_observations
 from sb3_c2f.common.policies import C2FPolicy, check_policy_space
+from sb3_c2f.common.precision import check_mixed_precision, use_bf16
 from sb3_c2f.common.utils import (
     CHECK_FINITE_MODES,
     atomic_write,
@@ -176,7 +177,9 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
     :param loss_normalization: ``"authors"`` or ``"mean"`` (each algorithm documents both)
     :param augment_images: random shift of image observations in ``train()``
     :param max_grad_norm: gradient clipping (None: off, as in the papers)
-    :param mixed_precision: run the update's matrix products under bf16 autocast (see :meth:`_autocast`)
+    :param mixed_precision: run the update's matrix products under bf16 autocast (see :meth:`_autocast`):
+        ``"auto"`` only where bf16 is native (a CUDA GPU with bf16, a CPU with AMX or AVX-512 BF16),
+        ``True`` everywhere (with a warning where bf16 is emulated: many times slower), ``False`` never
     :param check_finite: NaN and inf in observations reaching ``predict`` and in what the replay buffer
         receives: ``"raise"`` (default) a ``ValueError`` naming where; ``"warn"`` warn once and let them
         through, as SB3's ``VecCheckNan`` does (a non-finite loss then stops training, whatever this says)
@@ -220,7 +223,7 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         loss_normalization: str = "authors",
         augment_images: bool = True,
         max_grad_norm: float | None = None,
-        mixed_precision: bool = False,
+        mixed_precision: bool | str = False,
         check_finite: str = "raise",
         replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
@@ -281,7 +284,7 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         self.loss_normalization = loss_normalization
         self.augment_images = augment_images
         self.max_grad_norm = max_grad_norm
-        self.mixed_precision = mixed_precision
+        self.mixed_precision = check_mixed_precision(mixed_precision)
         self.check_finite = check_finite
         self._policy_alias = policy if isinstance(policy, str) else None
         #: The task the model learns (its Gymnasium id), stamped into saved models and replay buffers.
@@ -453,13 +456,15 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         """One gradient step on a batch; returns detached scalar statistics for the logger."""
 
     def _autocast(self) -> th.autocast:
-        """bf16 autocast of the network passes of an update when ``mixed_precision`` is on.
+        """bf16 autocast of the network passes of an update when ``mixed_precision`` says so.
 
         Matrix products run in bf16; each algorithm casts its outputs back to fp32 before the
         distributions, normalisations and losses. Several times faster on GPUs and on CPUs with
-        AVX512-BF16/AMX, slow on CPUs without them.
+        AVX-512 BF16 or AMX, many times slower on CPUs without them (:mod:`sb3_c2f.common.precision`),
+        which ``"auto"`` leaves in fp32.
         """
-        return th.autocast(device_type=self.device.type, dtype=th.bfloat16, enabled=self.mixed_precision)
+        enabled = use_bf16(self.mixed_precision, self.device)
+        return th.autocast(device_type=self.device.type, dtype=th.bfloat16, enabled=enabled)
 
     def _augmented(self, data: DemoReplayBufferSamples) -> tuple[Any, Any]:
         """Observations and next observations, randomly shifted when they hold images (training only)."""

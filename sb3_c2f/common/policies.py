@@ -37,6 +37,9 @@ class C2FPolicy(BasePolicy):
     :param bins: bins per level
     :param trunk_dim: width of each network's ``Linear -> LayerNorm -> Tanh`` trunk per feature part
         (authors: 64); None feeds the encoder output (or the state) to the networks directly
+    :param trunk_bias: a bias in the trunks' linear layers. The authors' code has none, which makes
+        each trunk blind to the norm of its input (``LayerNorm(W x) = LayerNorm(W c x)``, ``c > 0``);
+        see :class:`~sb3_c2f.common.networks.Trunks` and ``docs/faithful.md``
     :param features_extractor_class: features extractor
     :param features_extractor_kwargs: its keyword arguments
     :param normalize_images: divide images by 255
@@ -63,6 +66,7 @@ class C2FPolicy(BasePolicy):
         levels: int = 3,
         bins: int = 5,
         trunk_dim: int | None = 64,
+        trunk_bias: bool = True,
         features_extractor_class: type[C2FFeaturesExtractor] = C2FFeaturesExtractor,
         features_extractor_kwargs: dict[str, Any] | None = None,
         normalize_images: bool = True,
@@ -83,7 +87,7 @@ class C2FPolicy(BasePolicy):
         self.action_dim = int(np.prod(action_space.shape))
         self.levels = levels
         self.bins = bins
-        self.trunk_dim = trunk_dim
+        self.trunk_dim, self.trunk_bias = trunk_dim, trunk_bias
         self.c2f = CoarseToFine(levels, bins, self.action_dim)
         self.features_extractor = self.make_features_extractor()  # type: ignore[assignment]
         self.features_dim = self.features_extractor.features_dim
@@ -174,6 +178,7 @@ class C2FPolicy(BasePolicy):
             levels=self.levels,
             bins=self.bins,
             trunk_dim=self.trunk_dim,
+            trunk_bias=self.trunk_bias,
             features_extractor_class=self.features_extractor_class,
             features_extractor_kwargs=self.features_extractor_kwargs,
             normalize_images=self.normalize_images,

@@ -36,13 +36,20 @@ class CriticStream(nn.Module):
     :param action_dim: ``D``
     :param levels: ``L``
     :param net_arch: hidden widths of the bias-free LayerNorm/SiLU MLP
+    :param trunk_bias: a bias in the trunks' linear layers
     """
 
     def __init__(
-        self, part_dims: list[int], trunk_dim: int | None, action_dim: int, levels: int, net_arch: list[int]
+        self,
+        part_dims: list[int],
+        trunk_dim: int | None,
+        action_dim: int,
+        levels: int,
+        net_arch: list[int],
+        trunk_bias: bool = True,
     ) -> None:
         super().__init__()
-        self.trunks = Trunks(part_dims, trunk_dim)
+        self.trunks = Trunks(part_dims, trunk_dim, trunk_bias)
         self.body = mlp(self.trunks.output_dim + action_dim + levels, net_arch)
 
     def hidden(self, embedded: th.Tensor, prev_centroids: th.Tensor, one_hot: th.Tensor) -> th.Tensor:
@@ -69,6 +76,7 @@ class CQNCritic(nn.Module):
     :param net_arch: hidden widths of each stream's MLP
     :param dueling: ``q = V + A - mean_bins(A)`` on logits
     :param shared_dueling_body: value and advantage heads on one stream
+    :param trunk_bias: a bias in the trunks' linear layers (False: the authors' trunks)
     """
 
     level_one_hot: th.Tensor
@@ -84,13 +92,14 @@ class CQNCritic(nn.Module):
         net_arch: list[int],
         dueling: bool = True,
         shared_dueling_body: bool = False,
+        trunk_bias: bool = True,
     ) -> None:
         super().__init__()
         self.action_dim, self.levels, self.bins, self.num_atoms = action_dim, levels, bins, num_atoms
         self.dueling, self.shared_dueling_body = dueling, shared_dueling_body and dueling
-        self.advantage_stream = CriticStream(part_dims, trunk_dim, action_dim, levels, net_arch)
+        self.advantage_stream = CriticStream(part_dims, trunk_dim, action_dim, levels, net_arch, trunk_bias)
         self.value_stream = (
-            CriticStream(part_dims, trunk_dim, action_dim, levels, net_arch)
+            CriticStream(part_dims, trunk_dim, action_dim, levels, net_arch, trunk_bias)
             if dueling and not self.shared_dueling_body
             else None
         )
@@ -181,6 +190,8 @@ class CQNPolicy(C2FPolicy):
         two streams (about half the critic's matmul work: one trunk set and one MLP per critic)
     :param net_arch: MLP widths of each critic stream
     :param trunk_dim: width of each network's feature trunks (authors: 64; None: no trunk)
+    :param trunk_bias: a bias in the trunks' linear layers (False: the authors' trunks, blind to the
+        norm of a small state; see :class:`~sb3_c2f.common.networks.Trunks`)
     :param act_with: ``"target"`` (paper, RLBench) or ``"online"`` (DMC configs) critic for acting
     :param exploration_std: Gaussian noise std in ``[-1, 1]`` units when acting stochastically
     """
@@ -202,6 +213,7 @@ class CQNPolicy(C2FPolicy):
         shared_dueling_body: bool = False,
         net_arch: list[int] | None = None,
         trunk_dim: int | None = 64,
+        trunk_bias: bool = True,
         act_with: str = "target",
         exploration_std: float = 0.01,
         features_extractor_class: type[C2FFeaturesExtractor] = C2FFeaturesExtractor,
@@ -218,6 +230,7 @@ class CQNPolicy(C2FPolicy):
             levels=levels,
             bins=bins,
             trunk_dim=trunk_dim,
+            trunk_bias=trunk_bias,
             features_extractor_class=features_extractor_class,
             features_extractor_kwargs=features_extractor_kwargs,
             normalize_images=normalize_images,
@@ -252,6 +265,7 @@ class CQNPolicy(C2FPolicy):
             self.net_arch,
             self.dueling,
             self.shared_dueling_body,
+            self.trunk_bias,
         )
 
     # --- values -------------------------------------------------------------------------------
