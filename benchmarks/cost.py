@@ -6,8 +6,9 @@ the machine affects all alike (the load average is recorded). On CUDA every time
 
 Sections (``--sections``):
 
-- ``limits``: GFLOP/s of a plain large matmul (fp32 and bf16) and of the camera encoder's
-  convolution shapes alone: what this device can do, so every other figure says how far it is.
+- ``limits``: GFLOP/s of a plain large matmul (fp32, and bf16 where it is measured, see ``--bf16``) and
+  of the camera encoder's convolution shapes alone: what this device can do, so every other figure
+  says how far it is.
 - ``update``: ms per gradient update (``model.train(1, batch_size)``: sampling, losses, backward,
   optimizer and target update) in fp32 and with ``mixed_precision=True`` (bf16 autocast):
   ``pixel_cqn``: CQN, one 84x84 RGB camera plus the 8-d proprioception (``MultiInputPolicy``, the
@@ -33,6 +34,11 @@ Usage::
     python benchmarks/cost.py                      # CPU: benchmarks/results/cost_cpu.{json,md}
     python benchmarks/cost.py --device cuda        # GPU: benchmarks/results/cost_cuda.{json,md}
     python benchmarks/cost.py --quick --out /tmp   # tiny shapes, seconds (what the tests run)
+
+bf16 is measured only where it is native (``--bf16 auto``, the default: a CUDA GPU with bf16, a CPU
+with AMX or AVX-512 BF16; :mod:`sb3_c2f.common.precision`): emulated bf16 is many times slower than
+fp32, and its limits and floors would describe nothing anyone should run. ``--bf16 on`` measures it
+anyway. Every results file records the CPU model and ``torch.backends.cpu.get_cpu_capability()``.
 """
 
 from __future__ import annotations
@@ -40,7 +46,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import sys
 import time
@@ -59,6 +64,7 @@ from stable_baselines3.common.logger import configure
 from torch.utils.flop_counter import FlopCounterMode
 
 from sb3_c2f import ARSQ, CQN
+from sb3_c2f.common.precision import cpu_model, hardware_info, native_bf16
 
 RESULTS = Path(__file__).parent / "results"
 SECTIONS = ("limits", "update", "act", "throughput", "profile")
@@ -210,11 +216,16 @@ def with_setting(obj: Any, name: str, value: Any, fn: Callable[[], Any]) -> Call
 # --- sections -----------------------------------------------------------------------------------
 
 
+def dtypes(args: argparse.Namespace) -> tuple[th.dtype, ...]:
+    """The precisions measured: fp32, and bf16 where ``--bf16`` resolved to on."""
+    return (th.float32, th.bfloat16) if args.measure_bf16 else (th.float32,)
+
+
 def section_limits(args: argparse.Namespace, device: th.device) -> dict[str, Any]:
     """GFLOP/s of a large matmul and of the encoder's four convolutions (forward) at the update's batch."""
     out: dict[str, Any] = {}
     n = args.gemm_size
-    for dtype in (th.float32, th.bfloat16):
+    for dtype in dtypes(args):
         a, b = th.randn(n, n, device=device, dtype=dtype), th.randn(n, n, device=device, dtype=dtype)
         ms = interleaved({"mm": (partial(th.matmul, a, b), 3)}, args.rounds, device)["median_ms"]["mm"]
         out[f"matmul_{n}_{str(dtype)[6:]}_gflops"] = 2 * n**3 / ms / 1e6
@@ -226,7 +237,7 @@ def section_limits(args: argparse.Namespace, device: th.device) -> dict[str, Any
         convs.append((x, w))
         x = F.conv2d(x, w, stride=2, padding=1)
         last = c
-    for dtype in (th.float32, th.bfloat16):
+    for dtype in dtypes(args):
         cast = [(x.to(dtype), w.to(dtype)) for x, w in convs]
 
         def encoder_convs(cast: list[tuple[th.Tensor, th.Tensor]] = cast) -> None:
@@ -251,7 +262,8 @@ def section_update(args: argparse.Namespace, device: th.device) -> dict[str, Any
         n = args.updates // (4 if key.startswith("pixel") else 1) or 1
         train = lambda m=model: m.train(1, args.batch)  # noqa: E731
         calls[f"{key}/fp32"] = (train, n)
-        calls[f"{key}/bf16"] = (with_setting(model, "mixed_precision", True, train), n)
+        if args.measure_bf16:
+            calls[f"{key}/bf16"] = (with_setting(model, "mixed_precision", True, train), n)
     sac = sac_model(args, str(device))
     calls["state_sac/fp32"] = (lambda: sac.train(1, 2 * args.batch), args.updates)
     timed = interleaved(calls, args.rounds, device)
@@ -263,11 +275,17 @@ def section_update(args: argparse.Namespace, device: th.device) -> dict[str, Any
         "achieved_gflops": {k: flops[k.split("/")[0]] / ms * 1000 for k, ms in med.items()},
         "ratios": {
             "state_cqn_over_sac": med["state_cqn/fp32"] / med["state_sac/fp32"],
-            "state_cqn_bf16_over_sac": med["state_cqn/bf16"] / med["state_sac/fp32"],
             "state_cqn_shared_body_over_sac": med["state_cqn_shared_body/fp32"] / med["state_sac/fp32"],
-            "state_cqn_shared_body_bf16_over_sac": med["state_cqn_shared_body/bf16"] / med["state_sac/fp32"],
             "state_arsq_over_cqn": med["state_arsq/fp32"] / med["state_cqn/fp32"],
-            "state_arsq_over_cqn_bf16": med["state_arsq/bf16"] / med["state_cqn/bf16"],
+            **(
+                {
+                    "state_cqn_bf16_over_sac": med["state_cqn/bf16"] / med["state_sac/fp32"],
+                    "state_cqn_shared_body_bf16_over_sac": med["state_cqn_shared_body/bf16"] / med["state_sac/fp32"],
+                    "state_arsq_over_cqn_bf16": med["state_arsq/bf16"] / med["state_cqn/bf16"],
+                }
+                if args.measure_bf16
+                else {}
+            ),
             "flop_state_cqn_over_sac": flops["state_cqn"] / flops["state_sac"],
             "flop_state_cqn_shared_body_over_sac": flops["state_cqn_shared_body"] / flops["state_sac"],
         },
@@ -346,7 +364,7 @@ def section_profile(args: argparse.Namespace, device: th.device) -> dict[str, An
         model = c2f_model(CQN, pixels, args, str(device))
         with profile(activities=activities):  # warm-up: the profiler's first start is slow
             model.train(1, args.batch)
-        for precision in ("fp32", "bf16"):
+        for precision in ("fp32", "bf16") if args.measure_bf16 else ("fp32",):
             model.mixed_precision = precision == "bf16"
             n = args.profile_updates
             sync(device)
@@ -385,12 +403,14 @@ def floor(limits: dict[str, float], update: dict[str, Any], gemm_size: int) -> d
     for key, gflop in update["gflop_per_update"].items():
         workload = "encoder_convs" if key.startswith("pixel") else f"matmul_{gemm_size}"
         for precision, dtype in (("fp32", "float32"), ("bf16", "bfloat16")):
-            if f"{key}/{precision}" in ms:
+            if f"{key}/{precision}" in ms and f"{workload}_{dtype}_gflops" in limits:
                 best = gflop / limits[f"{workload}_{dtype}_gflops"] * 1000
                 out["floor_ms"][f"{key}/{precision}"] = best
                 out["measured_over_floor"][f"{key}/{precision}"] = ms[f"{key}/{precision}"] / best
     sac = ms["state_sac/fp32"]
-    out["state_cqn_floor_over_measured_sac"] = {p: out["floor_ms"][f"state_cqn/{p}"] / sac for p in ("fp32", "bf16")}
+    out["state_cqn_floor_over_measured_sac"] = {
+        p: out["floor_ms"][f"state_cqn/{p}"] / sac for p in ("fp32", "bf16") if f"state_cqn/{p}" in out["floor_ms"]
+    }
     return out
 
 
@@ -399,11 +419,15 @@ def floor(limits: dict[str, float], update: dict[str, Any], gemm_size: int) -> d
 
 def markdown(results: dict[str, Any]) -> str:
     meta = results["meta"]
+    hw = meta["hardware"]
     lines = [
         f"# Training cost on {meta['device_name']}",
         "",
         f"Command: `{meta['command']}` (torch {meta['torch']}, {meta['threads']} CPU thread(s), "
         f"load average {meta['load_start']:.2f} at the start; medians of {meta['args']['rounds']} interleaved rounds).",
+        "",
+        f"CPU: {hw['cpu_model']}, PyTorch capability `{hw['cpu_capability']}`, native bf16: "
+        f"{'yes' if hw['cpu_native_bf16'] else 'no'}; bf16 measured: {'yes' if meta['bf16_measured'] else 'no'}.",
         "",
     ]
     if "limits" in results:
@@ -456,11 +480,8 @@ def markdown(results: dict[str, Any]) -> str:
                 ]
             lines.append(f"| {key} | " + " | ".join(cells) + " |")
         ratio = f["state_cqn_floor_over_measured_sac"]
-        lines += [
-            "",
-            f"State CQN at its floor over SAC as measured: {ratio['fp32']:.2f}x fp32, {ratio['bf16']:.2f}x bf16.",
-            "",
-        ]
+        at_floor = ", ".join(f"{v:.2f}x {p}" for p, v in ratio.items())
+        lines += ["", f"State CQN at its floor over SAC as measured: {at_floor}.", ""]
     if "act" in results:
         a = results["act"]
         lines += [
@@ -515,6 +536,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--throughput-steps", type=int, default=500)
     parser.add_argument("--throughput-demos", type=int, default=10)
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
+    parser.add_argument(
+        "--bf16",
+        choices=["auto", "on", "off"],
+        default="auto",
+        help="measure bf16 variants: auto = only where bf16 is native (sb3_c2f.common.precision.native_bf16)",
+    )
     parser.add_argument("--quick", action="store_true", help="tiny shapes and counts: checks that it runs")
     parser.add_argument("--out", default=str(RESULTS), help="folder of cost_<device>.json and .md")
     args = parser.parse_args(argv)
@@ -529,13 +556,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     )
     if device.type == "cuda" and not th.cuda.is_available():
         raise SystemExit("--device cuda: torch sees no CUDA device (torch.cuda.is_available() is False)")
+    args.measure_bf16 = args.bf16 == "on" or (args.bf16 == "auto" and native_bf16(device))
     results: dict[str, Any] = {
         "meta": {
             "command": "python benchmarks/cost.py " + " ".join(sys.argv[1:] if argv is None else argv),
             "args": vars(args),
             "torch": th.__version__,
             "threads": th.get_num_threads(),
-            "device_name": th.cuda.get_device_name(device) if device.type == "cuda" else platform.processor() or "CPU",
+            "device_name": th.cuda.get_device_name(device) if device.type == "cuda" else cpu_model(),
+            "hardware": hardware_info(),
+            "bf16_measured": args.measure_bf16,
             "cpu_count": os.cpu_count(),
             "load_start": os.getloadavg()[0],
         }

@@ -43,6 +43,7 @@ from stable_baselines3.common.evaluation import evaluate_policy
 import c2f_envs.toy as toy
 from sb3_c2f import CQN
 from sb3_c2f.common.precision import hardware_info
+from sb3_c2f.common.utils import source_commit
 
 RESULTS = Path(__file__).parent / "results"
 
@@ -360,17 +361,6 @@ def merge_run(path: Path, args: argparse.Namespace, key: dict[str, Any], result:
         write_results(path, args, runs, summarise(args.task, runs))
 
 
-def git_commit(folder: Path) -> str | None:
-    """The commit checked out where the code ran (None outside a git checkout)."""
-    import subprocess
-
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=folder, capture_output=True, text=True, check=True)
-    except (OSError, subprocess.CalledProcessError):
-        return None
-    return out.stdout.strip()
-
-
 def write_results(path: Path, args: argparse.Namespace, runs: list[dict[str, Any]], summary: dict[str, Any]) -> None:
     import sb3_c2f
     from sb3_c2f.common.utils import atomic_write
@@ -382,7 +372,7 @@ def write_results(path: Path, args: argparse.Namespace, runs: list[dict[str, Any
         "runs": runs,
         "torch_threads": th.get_num_threads(),
         "sb3_c2f_path": str(Path(sb3_c2f.__file__).parent),
-        "commit": git_commit(Path(sb3_c2f.__file__).parent),
+        "commit": source_commit(),
         "hardware": hardware_info(),
     }
     data = json.dumps(out, indent=2).encode()

@@ -37,6 +37,7 @@ TINY = {
     "td3": {"learning_starts": 0, "batch_size": 8, "noise_type": "normal", "policy_kwargs": "dict(net_arch=[16])"},
     "tqc": {"learning_starts": 0, "batch_size": 8, "policy_kwargs": "dict(net_arch=[16], n_quantiles=5)"},
     "crossq": {"learning_starts": 0, "batch_size": 8, "policy_kwargs": "dict(net_arch=dict(pi=[16], qf=[16]))"},
+    "bc": {"batch_size": 8, "offline_updates": 20, "policy_kwargs": "dict(net_arch=[16])"},
 }
 
 
@@ -71,14 +72,14 @@ def test_tiny_grid_writes_reports_then_skips_finished_runs(tmp_path, tiny_conf, 
         assert (out / name).exists(), name
     assert (out / "learning_curves.png").read_bytes()[:4] == b"\x89PNG"
     rows = (out / "results.csv").read_text().splitlines()
-    assert len(rows) == 1 + 2 * 2  # header, 2 runs x 2 evaluations
+    assert len(rows) == 1 + 2 * 3  # header, 2 runs x 3 evaluations (step 0, then every 100 steps)
     text = (out / "results.md").read_text()
     assert "| C2F/FineReach-v0 | cqn | 1/1 |" in text and "| sac |" in text and "IQM" in text
     for algo in ("cqn", "sac"):
         run_dir = out / algo / "C2F-FineReach-v0_1"
         ev = load_evaluations(run_dir / "evaluations.npz")
-        assert ev["timesteps"].tolist() == [100, 200]
-        assert ev["results"].shape == ev["successes"].shape == ev["ep_lengths"].shape == (2, 3)
+        assert ev["timesteps"].tolist() == [0, 100, 200]  # step 0: the policy before any env step
+        assert ev["results"].shape == ev["successes"].shape == ev["ep_lengths"].shape == (3, 3)
         assert (run_dir / "C2F-FineReach-v0.zip").exists()
         assert (run_dir / "C2F-FineReach-v0" / "config.yml").exists()
         assert not (run_dir / "checkpoint").exists()
@@ -204,7 +205,7 @@ def test_resume_after_sigkill_keeps_the_eval_schedule_and_demo_store(tmp_path, t
     result = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=_env())
     assert result.returncode == 0, result.stderr[-3000:]
     ev = load_evaluations(run_dir / "evaluations.npz")
-    assert ev["timesteps"].tolist() == list(range(100, steps + 1, 100))  # none missing, none repeated
+    assert ev["timesteps"].tolist() == list(range(0, steps + 1, 100))  # none missing, none repeated
     kept = len(state["history"])
     np.testing.assert_array_equal(ev["results"][:kept], [h["returns"] for h in state["history"]])
     info = json.loads((run_dir / "run.json").read_text())
@@ -299,8 +300,22 @@ def test_write_configs_puts_overrides_on_the_packaged_entries(tmp_path):
             assert algos.load_hyperparams(algo, task, conf) == {**algos.load_hyperparams(algo, task), "batch_size": 16}
 
 
+def test_bc_learns_offline_before_step_0_and_its_curve_is_flat(tmp_path, tiny_conf):
+    out = tmp_path / "bench"
+    assert cli.main(_args(out, tiny_conf, ["bc"], 200)) == 0
+    run_dir = out / "bc" / "C2F-FineReach-v0_1"
+    ev = load_evaluations(run_dir / "evaluations.npz")
+    assert ev["timesteps"].tolist() == [0, 100, 200]
+    assert (ev["results"] == ev["results"][0]).all()  # deterministic policy, same eval seeds, no online learning
+    info = json.loads((run_dir / "run.json").read_text())
+    assert info["pretrain_updates"] == 20 and info["status"] == "finished"
+    assert info["commit"] is None or len(info["commit"]) == 40
+    assert info["hardware"]["cpu_capability"]
+    assert "| C2F/FineReach-v0 | bc |" in (out / "results.md").read_text()
+
+
 def test_bad_input_gives_clear_errors(tmp_path):
-    with pytest.raises(SystemExit, match="Unknown algorithm.*choose from cqn, arsq, sac, td3, tqc, crossq"):
+    with pytest.raises(SystemExit, match="Unknown algorithm.*choose from cqn, arsq, bc, sac, td3, tqc, crossq"):
         cli.main(["--algos", "ppo", "--out", str(tmp_path)])
     with pytest.raises(SystemExit, match="unknown task.*C2F/FineReach-v0"):
         cli.main(["--tasks", "Pendulum-v1", "--out", str(tmp_path)])

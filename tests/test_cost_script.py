@@ -11,7 +11,7 @@ from conftest import load_benchmark_script
 
 def test_cost_script_measures_every_section_on_cpu(tmp_path):
     cost = load_benchmark_script("cost")
-    results = cost.main(["--quick", "--device", "cpu", "--out", str(tmp_path)])
+    results = cost.main(["--quick", "--device", "cpu", "--bf16", "on", "--out", str(tmp_path)])
     update = results["update"]
     for key in ("pixel_cqn", "state_cqn", "state_arsq"):
         assert update["median_ms"][f"{key}/fp32"] > 0 and update["median_ms"][f"{key}/bf16"] > 0
@@ -40,6 +40,19 @@ def test_cost_script_measures_every_section_on_cpu(tmp_path):
     assert written["meta"]["args"]["batch"] == 8
     text = (tmp_path / "cost_cpu.md").read_text()
     assert "## ms per gradient update" in text and "| pixel_cqn |" in text and "## Floor" in text
+
+
+def test_cost_script_leaves_bf16_out_where_it_is_not_native_and_records_the_cpu(tmp_path, monkeypatch):
+    cost = load_benchmark_script("cost")
+    monkeypatch.setattr(cost, "native_bf16", lambda device: False)  # as on an AVX2-only CPU
+    results = cost.main(["--quick", "--device", "cpu", "--sections", "limits", "update", "--out", str(tmp_path)])
+    assert not any("bf16" in key for key in results["update"]["median_ms"])
+    assert not any("bfloat16" in key for key in results["limits"])
+    assert set(results["floor"]["state_cqn_floor_over_measured_sac"]) == {"fp32"}
+    hardware = results["meta"]["hardware"]
+    assert hardware["cpu_capability"] == cost.th.backends.cpu.get_cpu_capability() and hardware["cpu_model"]
+    assert results["meta"]["bf16_measured"] is False
+    assert "native bf16" in (tmp_path / "cost_cpu.md").read_text()
 
 
 def test_cost_script_refuses_cuda_without_a_device(tmp_path, monkeypatch):

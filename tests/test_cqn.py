@@ -37,7 +37,16 @@ def test_two_dueling_streams_each_with_own_trunks():
     out = critic(critic.embed(feats), prev, slice(None))
     adv = critic.advantage(stream_hidden(critic.advantage_stream, feats, prev, one_hot)).view(4, 3, 2, 5, 7)
     value = critic.value(stream_hidden(critic.value_stream, feats, prev, one_hot)).view(4, 3, 2, 1, 7)
-    th.testing.assert_close(out, value + adv - adv.mean(dim=3, keepdim=True))
+    th.testing.assert_close(out, value + adv - adv.mean(dim=3, keepdim=True))  # few rows: on the outputs
+    folded = critic(critic.embed(feats), prev, slice(None), critic.head_parameters())
+    th.testing.assert_close(folded, out, atol=1e-4, rtol=1e-4)  # batches: the centring folded into the head
+    many = th.randn(8, 6), th.rand(8, 3, 2) * 2 - 1  # 24 rows >= 16 hidden units: folded without being asked
+    embedded = critic.embed(many[0])
+    unfolded = critic.value(critic.value_stream.hidden(embedded[1], many[1], th.eye(3).expand(8, 3, 3)))
+    adv = critic.advantage(critic.advantage_stream.hidden(embedded[0], many[1], th.eye(3).expand(8, 3, 3)))
+    adv = adv.view(8, 3, 2, 5, 7)
+    expected = unfolded.view(8, 3, 2, 1, 7) + adv - adv.mean(dim=3, keepdim=True)
+    th.testing.assert_close(critic(embedded, many[1], slice(None)), expected, atol=1e-4, rtol=1e-4)
 
 
 def test_shared_dueling_body_folded_head_equals_v_plus_a_minus_mean():
@@ -293,3 +302,34 @@ def test_pixel_update_equals_a_plain_reference_update_on_a_fixed_batch():
     ref_params = [*reference.features_extractor.parameters(), *reference.critic.parameters()]
     for p, r in zip(params, ref_params, strict=True):  # to 1e-4 of each gradient's largest entry
         th.testing.assert_close(p.grad, r.grad, rtol=1e-4, atol=1e-4 * r.grad.abs().max().item())
+
+
+def test_precision_a_seeded_short_run_resolves_targets_to_the_finest_level():
+    """Issue 27's regression guard: the one-step ``C2F/Precision-v0`` in one dimension (tolerance 0.03,
+    so only the finest of three levels of 5 bins hits reliably; one level hits at most 19% of targets).
+
+    With a small network and 600 BC-dominated updates on 500 exact demos the defaults reach 0.90 here
+    (seed 0); the authors' bias-free trunks (``trunk_bias=False``), which see only the sign of a 1-D
+    target, reached 0.13 with the same run, and 1 x 5 0.16.
+    """
+    import gymnasium as gym
+
+    th.manual_seed(0)
+    env = gym.make(toy.PRECISION_ID, dim=1)
+    model = CQN(
+        "MlpPolicy",
+        env,
+        demonstrations=toy.precision_demos(500, seed=100_000, dim=1),
+        batch_size=32,
+        demo_batch_size=32,
+        learning_rate=1e-3,
+        policy_kwargs={"net_arch": [64, 64]},
+        seed=0,
+    )
+    model.pretrain(600)
+    wins = 0
+    for i in range(200):
+        obs, _ = env.reset(seed=i)
+        action, _ = model.predict(obs, deterministic=True)
+        wins += bool(env.step(action)[4]["is_success"])
+    assert wins / 200 >= 0.75, wins / 200

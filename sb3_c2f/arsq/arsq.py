@@ -59,10 +59,11 @@ class ARSQ(C2FOffPolicyAlgorithm):
         ``"bc-v"`` (eq. 22: ``max(logsumexp_{bins != demo} A - A(demo), C_m)``) or ``"none"``
     :param act_with: ``"target"`` (paper, RLBench) or ``"online"`` (D4RL) advantage networks for acting
     :param dims_outer: condition dimensions outer and levels inner (the paper's "Swap" ablation)
-    :param mixed_precision: run the update's matrix products under bf16 autocast; the head
-        outputs are cast to fp32 before the ``alpha``-normalisation and the losses, acting stays
-        fp32. bf16 keeps about three significant digits of ``u``, and ``u / alpha`` magnifies
-        that rounding by ``1 / alpha`` (1000 at the default): a speed switch, off by default
+    :param mixed_precision: run the update's matrix products under bf16 autocast (``"auto"``: only
+        where bf16 is native, see :mod:`sb3_c2f.common.precision`); the head outputs are cast to fp32
+        before the ``alpha``-normalisation and the losses, acting stays fp32. bf16 keeps about three
+        significant digits of ``u``, and ``u / alpha`` magnifies that rounding by ``1 / alpha`` (1000
+        at the default): a speed switch, off by default
     :param policy_kwargs: policy keyword arguments (``net_arch``, ``activation_fn``, ``layer_norm``,
         ``trunk_dim``, the ablations ``dim_conditioning`` / ``backbone`` / ``position_input``, ...;
         see :class:`~sb3_c2f.arsq.policies.ARSQPolicy`)

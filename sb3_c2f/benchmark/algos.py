@@ -2,7 +2,8 @@
 
 Every algorithm sees the same scripted episodes:
 
-- ``cqn`` and ``arsq`` take them as ``demonstrations=`` (their own demo-augmented buffer, BC loss).
+- ``cqn`` and ``arsq`` take them as ``demonstrations=`` (their own demo-augmented buffer, BC loss);
+  ``bc`` (:class:`sb3_c2f.baselines.BC`) too, and learns from them offline only (``offline_updates``).
 - ``sac``, ``td3`` (stable-baselines3), ``tqc`` and ``crossq`` (sb3-contrib) get
   :class:`BaselineDemoReplayBuffer` (a :class:`~sb3_c2f.common.buffers.DemoReplayBuffer`;
   ``BaselineDemoDictReplayBuffer`` for Dict observations) as their ``replay_buffer_class``; its
@@ -102,6 +103,7 @@ class AlgoInfo:
 ALGOS: dict[str, AlgoInfo] = {
     "cqn": AlgoInfo("sb3_c2f", "CQN", True, "pip install sb3-c2f"),
     "arsq": AlgoInfo("sb3_c2f", "ARSQ", True, "pip install sb3-c2f"),
+    "bc": AlgoInfo("sb3_c2f.baselines", "BC", True, "pip install sb3-c2f"),
     "sac": AlgoInfo("stable_baselines3", "SAC", False, "pip install stable-baselines3==2.9.2"),
     "td3": AlgoInfo("stable_baselines3", "TD3", False, "pip install stable-baselines3==2.9.2"),
     "tqc": AlgoInfo("sb3_contrib", "TQC", False, "pip install sb3-contrib==2.9.2"),
@@ -341,6 +343,12 @@ def build_model(
         if n != len(demos):
             warnings.warn(f"Only {n} of {len(demos)} demos are successful episodes; the others are online data only")
     return model
+
+
+def offline_updates(model: Any, requested: int) -> int:
+    """Updates of the offline phase: ``--pretrain`` when given, else what an offline-only algorithm
+    (one with an ``offline_updates`` attribute, e.g. BC) declares, else none."""
+    return requested or int(getattr(model, "offline_updates", 0))
 
 
 def pretrain(model: OffPolicyAlgorithm, n_updates: int) -> None:

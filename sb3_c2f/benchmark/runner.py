@@ -239,15 +239,15 @@ class _Run:
         self.history.save_npz(self.dir / "evaluations.npz")
         self.write_progress(t, force=True)
 
-    def pretrain(self, model: Any) -> None:
-        """The offline phase: ``spec.pretrain`` updates, the step-0 evaluation (offline success), a checkpoint.
+    def pretrain(self, model: Any, n_updates: int) -> None:
+        """The offline phase: ``n_updates`` updates, the step-0 evaluation (offline success), a checkpoint.
 
         The checkpoint lets a resumed run skip the pretraining; the schedule is unchanged (the next
         evaluation is at ``eval_every``).
         """
         from sb3_c2f.benchmark import algos
 
-        algos.pretrain(model, self.spec.pretrain)
+        algos.pretrain(model, n_updates)
         self.clock.lap_train()
         self.evaluate(model)
         self.checkpoint(model)
@@ -342,6 +342,8 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
     from sb3_c2f.benchmark import algos
     from sb3_c2f.benchmark.evaluation import EvalHistory, Stopwatch
     from sb3_c2f.common.demos import load_episodes
+    from sb3_c2f.common.precision import hardware_info
+    from sb3_c2f.common.utils import source_commit
 
     th.set_num_threads(spec.threads)
     run_dir = spec.run_dir
@@ -397,9 +399,17 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
         else:
             model = algos.build_model(spec.algo, env, hyperparams, demos, spec.seed, spec.steps, device=spec.device)
             _write_zoo_config(spec, hyperparams, factory)
+        # Where the numbers come from: the code's commit and the CPU (bf16 speed depends on it).
+        provenance = {"commit": source_commit(), "hardware": hardware_info()}
         write_json(
             run_dir / "run.json",
-            {"status": "running", "settings": spec.settings(), "spec": asdict(spec), "resumed": run.resumed},
+            {
+                "status": "running",
+                "settings": spec.settings(),
+                "spec": asdict(spec),
+                "resumed": run.resumed,
+                **provenance,
+            },
         )
 
         class BenchmarkCallback(BaseCallback):
@@ -411,8 +421,13 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
                 run.at_boundary(self.model)
 
         run.clock.mark()
-        if state is None and spec.pretrain:
-            run.pretrain(model)
+        n_offline = algos.offline_updates(model, spec.pretrain)
+        if state is None and n_offline:
+            run.pretrain(model, n_offline)
+        elif state is None:
+            # Step 0: what the policy does before any env step (with demos, BC's share of the curve).
+            run.evaluate(model)
+            run.clock.lap_other()
         start_t = int(model.num_timesteps)
         run.start_segment(start_t)
         run.write_progress(start_t, force=True)
@@ -442,9 +457,10 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
             "n_relabelled": int(getattr(model.replay_buffer, "n_relabelled", 0)),
             "n_demo_episodes": len(demos),
             "resumed": run.resumed,
+            **provenance,
         }
-        if spec.pretrain:
-            result["pretrain_updates"] = spec.pretrain
+        if n_offline:
+            result["pretrain_updates"] = n_offline
             result["offline_success"] = run.history.points[0].success_rate
         write_json(run_dir / "run.json", result)
         run.write_progress(int(model.num_timesteps), status="finished", force=True)
@@ -476,8 +492,9 @@ def write_bytes(path: Path, data: bytes) -> None:
 
 
 def _demo_rows(model: Any) -> int:
-    """Rows in the model's demo store (every algorithm of the benchmark has one)."""
-    return int(model.replay_buffer.n_demo_rows)
+    """Rows in the model's demo store: its replay buffer's, or BC's own demo data (BC keeps no replay)."""
+    rows = getattr(model.replay_buffer, "n_demo_rows", None)
+    return int(model.n_demo_rows if rows is None else rows)
 
 
 def _register_envs() -> None:

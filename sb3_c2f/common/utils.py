@@ -193,3 +193,20 @@ def describe_non_finite(name: str, value: Any) -> str | None:
     kinds = sorted({"nan" if np.isnan(x) else "inf" for x in arr.reshape(-1)[~np.isfinite(arr.reshape(-1))][:100]})
     where = f"{name}[{key!r}]" if key is not None else name
     return f"{'/'.join(kinds)} in {where} (row {row}, {count} value{'s' * (count != 1)})"
+
+
+def source_commit() -> str | None:
+    """The git commit of the checkout this package runs from (``None`` outside a git checkout, e.g. a wheel).
+
+    Benchmark results record it, so that a number can be traced to the code that made it.
+    """
+    import subprocess
+
+    folder = pathlib.Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=folder, capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    if out.returncode != 0:
+        return None
+    return out.stdout.strip() or None

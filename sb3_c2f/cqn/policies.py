@@ -139,37 +139,44 @@ class CQNCritic(nn.Module):
         # .float(): under bf16 autocast the matmuls run in bf16, the distributions stay fp32.
         shape = (n, k, self.action_dim, self.bins, self.num_atoms)
         value_shape = (n, k, self.action_dim, 1, self.num_atoms)
-        if self.value_stream is not None:
-            assert self.value is not None and embedded[1] is not None
-            h_value = self.value_stream.hidden(embedded[1], prev_centroids, one_hot)
+        few_rows = head is None and n * k < h.shape[-1]
+        if self.value is not None and few_rows:
+            # Few rows (acting): dueling on the small output is cheaper than folding the weights.
+            h_value = h
+            if self.value_stream is not None:
+                assert embedded[1] is not None
+                h_value = self.value_stream.hidden(embedded[1], prev_centroids, one_hot)
             adv = self.advantage(h).float().view(shape)
             return self.value(h_value).float().view(value_shape) + adv - adv.mean(dim=3, keepdim=True)
-        if head is None and self.value is not None and n * k < h.shape[-1]:
-            # Few rows (acting): dueling on the small output is cheaper than folding the weights.
-            adv = self.advantage(h).float().view(shape)
-            return self.value(h).float().view(value_shape) + adv - adv.mean(dim=3, keepdim=True)
         weight, bias = head if head is not None else self.head_parameters()
-        return F.linear(h, weight, bias).float().view(shape)
+        out = F.linear(h, weight, bias).float().view(shape)
+        if self.value_stream is not None:
+            # Two streams: the centring is folded into the advantage head; the value stream adds its own.
+            assert self.value is not None and embedded[1] is not None
+            h_value = self.value_stream.hidden(embedded[1], prev_centroids, one_hot)
+            out = out + self.value(h_value).float().view(value_shape)
+        return out
 
     def head_parameters(self) -> tuple[th.Tensor, th.Tensor]:
-        """Weight and bias of a head on one stream, the dueling combination folded into one linear map.
+        """Weight and bias of the advantage stream's head with the dueling centring folded in.
 
-        With a shared body, ``V + A - mean_bins(A)`` is linear in the hidden features, so the value
-        head and the centred advantage head combine into one matrix: one matmul and no elementwise
-        passes over the ``[N, K, D, B, atoms]`` output (same result, up to float rounding). Folding
-        costs one pass over the head's weights, so it pays off for batches, not for acting on one row.
+        ``A - mean_bins(A)`` is linear in the hidden features, so it is one linear map whose weights
+        are the advantage head's minus their mean over bins; with a shared body the value head folds
+        in too (``V + A - mean_bins(A)`` is one matrix), with two streams the value stream's output is
+        added to it. Either way the ``[N, K, D, B, atoms]`` output comes out of one matmul, without
+        the passes that form and subtract its mean over bins (same result, up to float rounding).
+        Folding costs one pass over the head's weights, so it pays off for batches, not for acting on
+        one row.
         """
         if self.value is None:
             return self.advantage.weight, self.advantage.bias
-        if self.value_stream is not None:
-            raise RuntimeError("head_parameters() folds heads of one stream; this critic has two streams")
         hidden = self.advantage.weight.shape[1]
-        w_a = self.advantage.weight.view(self.action_dim, self.bins, self.num_atoms, hidden)
-        b_a = self.advantage.bias.view(self.action_dim, self.bins, self.num_atoms)
-        w_v = self.value.weight.view(self.action_dim, 1, self.num_atoms, hidden)
-        b_v = self.value.bias.view(self.action_dim, 1, self.num_atoms)
-        w = w_v + w_a - w_a.mean(dim=1, keepdim=True)
-        b = b_v + b_a - b_a.mean(dim=1, keepdim=True)
+        w = self.advantage.weight.view(self.action_dim, self.bins, self.num_atoms, hidden)
+        b = self.advantage.bias.view(self.action_dim, self.bins, self.num_atoms)
+        w, b = w - w.mean(dim=1, keepdim=True), b - b.mean(dim=1, keepdim=True)
+        if self.value_stream is None:
+            w = w + self.value.weight.view(self.action_dim, 1, self.num_atoms, hidden)
+            b = b + self.value.bias.view(self.action_dim, 1, self.num_atoms)
         return w.reshape(-1, hidden), b.reshape(-1)
 
 
@@ -294,7 +301,7 @@ class CQNPolicy(C2FPolicy):
         width = th.full_like(low, 2.0)
         chosen = []
         # Fold the dueling head once for all levels when the batch is large enough for folding to pay.
-        fold = critic.value_stream is None and n >= self.net_arch[-1]
+        fold = n >= self.net_arch[-1]
         head = critic.head_parameters() if fold else None
         for level in range(self.levels):
             centroid = (low + width / 2.0).unsqueeze(1)

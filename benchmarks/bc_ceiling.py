@@ -1,0 +1,201 @@
+"""How far plain behaviour cloning gets on every task: the ceiling RL has to clear (issue 22).
+
+For each registered Meta-World and robosuite task: the benchmark runner's 10 scripted demos (reset
+seeds 0, 1, ...; the same episodes every algorithm of the head-to-head gets), :class:`sb3_c2f.baselines.BC`
+(a 512 x 512 MLP, MSE on the actions, 3,000 Adam steps of 256 rows, no env interaction), then the
+runner's evaluation: the deterministic policy on the 25 held-out reset seeds
+(``sb3_c2f.benchmark.evaluation``). Two seeds per task. The head-to-head's tasks are chosen from
+this table: tasks where BC stays below 50% leave room for RL to show something.
+
+Usage::
+
+    python benchmarks/bc_ceiling.py                                   # every task, seeds 0 1
+    python benchmarks/bc_ceiling.py --tasks C2F/MW-button-press-v3 --seeds 0
+    python benchmarks/bc_ceiling.py --summary-only                    # rewrite the .md from the .json
+
+Results go to ``benchmarks/results/bc_ceiling.{json,md}``; finished (task, seed) pairs are skipped,
+so a stopped run resumes, and two processes with different ``--tasks`` can fill one file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import fcntl
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np
+import torch as th
+
+RESULTS = Path(__file__).parent / "results"
+#: Settings that every run of one results file shares.
+SETTINGS = ("demos", "updates", "batch_size", "learning_rate", "net_arch", "eval_episodes")
+
+
+def run_task(task: str, seed: int, args: argparse.Namespace) -> dict[str, Any]:
+    import gymnasium as gym
+
+    from sb3_c2f.baselines import BC
+    from sb3_c2f.benchmark.cli import make_demos
+    from sb3_c2f.benchmark.evaluation import evaluate_policy
+
+    start = time.perf_counter()
+    demos = make_demos(task, args.demos)
+    demo_s = time.perf_counter() - start
+    model = BC(
+        "MlpPolicy",
+        task,
+        demonstrations=demos,
+        learning_rate=args.learning_rate,
+        batch_size=args.batch_size,
+        policy_kwargs={"net_arch": args.net_arch},
+        seed=seed,
+    )
+    model.pretrain(args.updates)
+    train_s = time.perf_counter() - start - demo_s
+    env = gym.make(task)
+    _, lengths, successes = evaluate_policy(model, env, args.eval_episodes)
+    env.close()
+    return {
+        "task": task,
+        "seed": seed,
+        "success": float(np.mean(successes)),
+        "successes": successes.astype(int).tolist(),
+        "mean_length": float(np.mean(lengths)),
+        "demo_rows": model.n_demo_rows,
+        "demo_seconds": round(demo_s, 1),
+        "train_seconds": round(train_s, 1),
+        "eval_seconds": round(time.perf_counter() - start - demo_s - train_s, 1),
+    }
+
+
+def summarise(runs: list[dict[str, Any]], threshold: float) -> dict[str, Any]:
+    """Per task: mean success over seeds; the tasks below ``threshold`` by suite."""
+    tasks: dict[str, Any] = {}
+    for task in sorted({r["task"] for r in runs}):
+        mine = sorted((r for r in runs if r["task"] == task), key=lambda r: r["seed"])
+        tasks[task] = {
+            "mean_success": float(np.mean([r["success"] for r in mine])),
+            "per_seed": [r["success"] for r in mine],
+            "seeds": [r["seed"] for r in mine],
+        }
+    below = [t for t, v in tasks.items() if v["mean_success"] < threshold]
+    return {
+        "tasks": tasks,
+        "threshold": threshold,
+        "below_threshold": {
+            "metaworld": [t for t in below if t.startswith("C2F/MW-")],
+            "robosuite": [t for t in below if t.startswith("C2F/RS-")],
+        },
+    }
+
+
+def markdown(data: dict[str, Any]) -> str:
+    s = data["summary"]
+    a = data["args"]
+    lines = [
+        "# Plain BC on the scripted demos: the ceiling per task",
+        "",
+        f"Command: `{data['command']}` (commit {data.get('commit') or 'unknown'}; {data['hardware']['cpu_model']}, "
+        f"{data['torch_threads']} torch thread(s)).",
+        "",
+        f"BC: MLP {a['net_arch']}, MSE on the actions, {a['updates']} Adam steps of {a['batch_size']} rows at "
+        f"learning rate {a['learning_rate']}, {a['demos']} scripted demos (the runner's), no env interaction; "
+        f"success of the deterministic policy on the runner's {a['eval_episodes']} held-out episodes.",
+        "",
+        "| task | mean success | per seed |",
+        "| --- | --- | --- |",
+    ]
+    for task, v in sorted(s["tasks"].items(), key=lambda kv: (kv[1]["mean_success"], kv[0])):
+        per_seed = ", ".join(f"{x:.0%}" for x in v["per_seed"])
+        lines.append(f"| {task} | {v['mean_success']:.0%} | {per_seed} |")
+    below = s["below_threshold"]
+    minutes = [(r["demo_seconds"] + r["train_seconds"] + r["eval_seconds"]) / 60 for r in data["runs"]]
+    lines += [
+        "",
+        f"Below {s['threshold']:.0%}: {len(below['metaworld'])} Meta-World "
+        f"({', '.join(below['metaworld']) or 'none'}) and {len(below['robosuite'])} robosuite "
+        f"({', '.join(below['robosuite']) or 'none'}).",
+        "",
+        f"Runs: {len(minutes)}; minutes per run (demos + training + evaluation), mean "
+        f"{np.mean(minutes) if minutes else 0:.1f}.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def write(path: Path, data: dict[str, Any]) -> None:
+    from sb3_c2f.common.utils import atomic_write
+
+    atomic_write(path, "json", lambda f: f.write(json.dumps(data, indent=1).encode()))
+    md = markdown(data).encode()
+    atomic_write(path.with_suffix(".md"), "md", lambda f: f.write(md))
+
+
+def main(argv: list[str] | None = None) -> None:
+    import c2f_envs
+
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--tasks", nargs="+", default=None, help="default: every c2f_envs.list_tasks()")
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
+    parser.add_argument("--demos", type=int, default=10)
+    parser.add_argument("--updates", type=int, default=3000)
+    parser.add_argument("--batch-size", type=int, default=256)
+    parser.add_argument("--learning-rate", type=float, default=1e-3)
+    parser.add_argument("--net-arch", type=int, nargs="+", default=[512, 512])
+    parser.add_argument("--eval-episodes", type=int, default=25)
+    parser.add_argument("--threshold", type=float, default=0.5, help="BC success below which a task is 'open'")
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--out", default=str(RESULTS / "bc_ceiling.json"))
+    parser.add_argument("--summary-only", action="store_true")
+    args = parser.parse_args(argv)
+    th.set_num_threads(args.threads)
+    from sb3_c2f.common.precision import hardware_info
+    from sb3_c2f.common.utils import source_commit
+
+    path = Path(args.out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    settings = {k: getattr(args, k) for k in SETTINGS}
+    tasks = args.tasks or c2f_envs.list_tasks()
+
+    def update(result: dict[str, Any] | None) -> dict[str, Any]:
+        with open(path.with_suffix(".lock"), "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            data = json.loads(path.read_text()) if path.exists() else {"args": settings, "runs": []}
+            if data["args"] != settings:
+                raise SystemExit(
+                    f"{path} holds runs made with {data['args']}, not {settings}: use another --out or move it away"
+                )
+            if result is not None:
+                data["runs"] = [r for r in data["runs"] if (r["task"], r["seed"]) != (result["task"], result["seed"])]
+                data["runs"].append(result)
+            data.update(
+                command="python benchmarks/bc_ceiling.py " + " ".join(sys.argv[1:] if argv is None else argv),
+                commit=source_commit(),
+                hardware=hardware_info(),
+                torch_threads=th.get_num_threads(),
+                summary=summarise(data["runs"], args.threshold),
+            )
+            write(path, data)
+            return data
+
+    done = {(r["task"], r["seed"]) for r in update(None)["runs"]}
+    if args.summary_only:
+        return
+    for task in tasks:
+        for seed in args.seeds:
+            if (task, seed) in done:
+                continue
+            result = run_task(task, seed, args)
+            print(json.dumps(result), flush=True)
+            update(result)
+    print(markdown(update(None)))
+
+
+if __name__ == "__main__":
+    main()

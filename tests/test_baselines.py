@@ -1,0 +1,61 @@
+"""sb3_c2f.baselines: the BC-alone control of the head-to-head (issue 22)."""
+
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3.common.env_util import make_vec_env
+
+import c2f_envs.toy as toy
+from sb3_c2f.baselines import BC
+
+
+def small_bc(**kwargs):
+    return BC("MlpPolicy", toy.PRECISION_ID, demonstrations=toy.precision_demos(64), batch_size=32,
+              policy_kwargs={"net_arch": [32, 32]}, seed=0, **kwargs)  # fmt: skip
+
+
+def test_bc_data_holds_every_demo_transition_with_actions_in_unit_space():
+    model = small_bc()
+    demos = toy.precision_demos(64)
+    assert model.n_demo_rows == 64
+    np.testing.assert_allclose(model._demo_obs, np.concatenate([ep["observations"][:-1] for ep in demos]))
+    # The env's bounds are [-1, 1]: scaled actions equal the recorded ones (up to float32 rounding).
+    np.testing.assert_allclose(model._demo_actions, np.concatenate([ep["actions"] for ep in demos]), atol=1e-6)
+
+
+def test_pretrain_minimises_the_mse_between_the_actor_and_the_demo_actions():
+    model = small_bc()
+    obs = th.as_tensor(model._demo_obs)
+    target = th.as_tensor(model._demo_actions)
+
+    def mse():
+        with th.no_grad():
+            return float(((model.actor(obs) - target) ** 2).mean())
+
+    before = mse()
+    model.pretrain(300)
+    assert mse() < 0.1 * before and model.n_bc_updates == 300
+
+
+def test_learn_changes_nothing_so_the_curve_is_flat_and_save_load_round_trips(tmp_path):
+    model = small_bc()
+    model.pretrain(20)
+    weights = {k: v.clone() for k, v in model.policy.state_dict().items()}
+    model.learn(30)
+    assert model.num_timesteps == 30
+    assert all(th.equal(weights[k], v) for k, v in model.policy.state_dict().items())
+    model.save(tmp_path / "bc.zip")
+    loaded = BC.load(tmp_path / "bc.zip")
+    obs = np.random.default_rng(0).uniform(-0.8, 0.8, (16, 3)).astype(np.float32)
+    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
+    assert loaded.n_bc_updates == 20 and loaded.n_demo_rows == 0  # demos are data, not saved with the model
+
+
+def test_bc_runs_on_several_envs_and_refuses_to_train_without_demos():
+    env = make_vec_env(toy.PRECISION_ID, n_envs=2, seed=0)
+    model = BC("MlpPolicy", env, policy_kwargs={"net_arch": [8]}, seed=0)
+    model.learn(10)
+    with pytest.raises(RuntimeError, match="no demonstrations"):
+        model.pretrain(1)
+    model.add_demonstrations(toy.precision_demos(4))
+    model.pretrain(2)
