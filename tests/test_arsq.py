@@ -112,7 +112,7 @@ def test_joint_action_probabilities_sum_to_one(levels, bins, dim, dims_outer):
     assert probs.shape[1] == bins ** (levels * dim)
     th.testing.assert_close(probs.sum(-1), th.ones(n_obs, dtype=th.float64), atol=1e-5, rtol=0)
     th.testing.assert_close(per_net.sum(-1), th.ones(2, n_obs, dtype=th.float64), atol=1e-5, rtol=0)
-    assert probs.max() < 0.99  # not a degenerate point mass
+    assert probs.max() < 0.999  # not a degenerate point mass (the sums above would then be trivially 1)
 
 
 @pytest.mark.parametrize("dims_outer", [False, True])

@@ -308,9 +308,9 @@ def test_precision_a_seeded_short_run_resolves_targets_to_the_finest_level():
     """Issue 27's regression guard: the one-step ``C2F/Precision-v0`` in one dimension (tolerance 0.03,
     so only the finest of three levels of 5 bins hits reliably; one level hits at most 19% of targets).
 
-    With a small network and 600 BC-dominated updates on 500 exact demos the defaults reach 0.90 here
+    With a small network and 300 BC-dominated updates on 500 exact demos the defaults reach 0.995 here
     (seed 0); the authors' bias-free trunks (``trunk_bias=False``), which see only the sign of a 1-D
-    target, reached 0.13 with the same run, and 1 x 5 0.16.
+    target, reached 0.15 with the same run, and 1 x 5 0.16 (600 updates).
     """
     import gymnasium as gym
 
@@ -326,10 +326,10 @@ def test_precision_a_seeded_short_run_resolves_targets_to_the_finest_level():
         policy_kwargs={"net_arch": [64, 64]},
         seed=0,
     )
-    model.pretrain(600)
+    model.pretrain(300)
     wins = 0
     for i in range(200):
         obs, _ = env.reset(seed=i)
         action, _ = model.predict(obs, deterministic=True)
         wins += bool(env.step(action)[4]["is_success"])
-    assert wins / 200 >= 0.75, wins / 200
+    assert wins / 200 >= 0.9, wins / 200

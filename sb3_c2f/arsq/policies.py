@@ -63,8 +63,10 @@ class EnsembleTrunks(nn.Module):
         self.weights = nn.ParameterList(nn.Parameter(th.empty(n_members, d, trunk_dim or 0)) for d in dims)
         for weight in self.weights:
             _orthogonal_(weight)
+        # PyTorch's default bias init U(-1/sqrt(d), 1/sqrt(d)), not zero (a zero bias starts scale-invariant).
         self.biases = nn.ParameterList(
-            nn.Parameter(th.zeros(n_members, 1, trunk_dim or 0)) for _ in (dims if bias else [])
+            nn.Parameter(th.empty(n_members, 1, trunk_dim or 0).uniform_(-(d**-0.5), d**-0.5))
+            for d in (dims if bias else [])
         )
         self.norm_weights = nn.ParameterList(nn.Parameter(th.ones(n_members, 1, trunk_dim or 0)) for _ in dims)
         self.norm_biases = nn.ParameterList(nn.Parameter(th.zeros(n_members, 1, trunk_dim or 0)) for _ in dims)

@@ -7,6 +7,7 @@ Reference: Seo et al., "Continuous Control with Coarse-to-fine Reinforcement Lea
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -51,7 +52,10 @@ class Trunks(nn.Module):
     leave it out): without one, ``LayerNorm(W x)`` is the same for ``x`` and ``c * x`` for every
     ``c > 0``, so the trunk keeps only the direction of each part and drops its norm. On a small
     state that is a lost degree of freedom: CQN could not tell a target ``t`` from ``t / 2`` and fell
-    from 0.98 to 0.09 success on ``C2F/Precision-v0`` (issue 27, ``docs/faithful.md``).
+    from 0.98 to 0.09 success on ``C2F/Precision-v0`` (issue 27, ``docs/faithful.md``). The bias starts
+    as PyTorch's default ``U(-1/sqrt(d), 1/sqrt(d))`` for a part of width ``d``, not at zero
+    (:meth:`reset_biases`; a zero bias would start the trunk scale-invariant, and the precision task
+    then reached 0.80 instead of 0.93 after 1,000 updates).
 
     :param part_dims: widths of the parts of the features, in order
     :param trunk_dim: output width per part (CQN: 64), or None for no trunk
@@ -71,6 +75,17 @@ class Trunks(nn.Module):
             ]
         )
         self.output_dim = sum(self.part_dims) if trunk_dim is None else trunk_dim * len(self.part_dims)
+        self.reset_biases()
+
+    def reset_biases(self) -> None:
+        """Draw the linear layers' biases from ``U(-1/sqrt(d), 1/sqrt(d))`` (PyTorch's default for a
+        ``Linear`` of fan-in ``d``). Call it again after an init hook that zeroes biases
+        (:func:`orthogonal_init` does)."""
+        for layer in self.layers:
+            linear = layer[0]
+            if linear.bias is not None:
+                bound = 1.0 / math.sqrt(linear.in_features)
+                nn.init.uniform_(linear.bias, -bound, bound)
 
     def forward(self, features: th.Tensor) -> th.Tensor:
         if self.trunk_dim is None:

@@ -106,6 +106,9 @@ class CQNCritic(nn.Module):
         self.advantage = nn.Linear(net_arch[-1], action_dim * bins * num_atoms)
         self.value = nn.Linear(net_arch[-1], action_dim * num_atoms) if dueling else None
         self.apply(orthogonal_init)
+        for stream in (self.advantage_stream, self.value_stream):
+            if stream is not None:
+                stream.trunks.reset_biases()  # orthogonal_init zeroed them: a zero bias starts scale-invariant
         # Zero heads: every bin starts with the same value, so acting starts uniformly random.
         for head in (self.advantage, self.value):
             if head is not None:
