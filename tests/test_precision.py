@@ -19,7 +19,7 @@ def test_auto_uses_bf16_only_where_it_is_native(monkeypatch, native):
 
 def test_forcing_bf16_on_a_cpu_without_native_bf16_warns_with_the_slowdown(monkeypatch):
     monkeypatch.setattr(precision, "cpu_has_native_bf16", lambda: False)
-    with pytest.warns(UserWarning, match=r"emulated.*24x slower.*mixed_precision='auto'"):
+    with pytest.warns(UserWarning, match=r"emulated.*8-24x its fp32 time.*mixed_precision='auto'"):
         assert precision.use_bf16(True, "cpu") is True
     monkeypatch.setattr(precision, "cpu_has_native_bf16", lambda: True)
     with warnings.catch_warnings():

@@ -3,8 +3,9 @@
 bf16 autocast pays only where the matrix units take bf16 directly: CUDA GPUs with bf16, and CPUs
 with AMX or AVX-512 BF16. Elsewhere PyTorch emulates bf16 products, and they get much slower,
 not faster: on an AMD EPYC with AVX2 only (``torch.backends.cpu.get_cpu_capability()`` =
-``"AVX2"``) a 1024 x 1024 bf16 matmul ran at 0.7 GFLOP/s against 67 in fp32, and one state CQN
-update with ``mixed_precision=True`` took 24x its fp32 time (issue 29). Hence
+``"AVX2"``) a 1024 x 1024 bf16 matmul ran 46x slower than in fp32 and one state CQN update under
+bf16 autocast took 8.7x its fp32 time (19.6 s against 2.3 s, one thread on a loaded machine,
+``benchmarks/bf16_emulated.py``; issue 29 reports 24x on another such CPU). Hence
 ``mixed_precision="auto"``: bf16 where it is native, fp32 otherwise.
 """
 
@@ -20,8 +21,8 @@ import torch as th
 #: Values of ``mixed_precision``: off, on, or on only where bf16 is native (:func:`native_bf16`).
 MIXED_PRECISION_MODES = (False, True, "auto")
 
-#: What ``mixed_precision=True`` cost on a CPU without native bf16 (issue 29, measured on an AVX2 AMD EPYC).
-EMULATED_BF16_SLOWDOWN = "a state CQN update ran 24x slower than in fp32 (7.2 s against 0.30 s)"
+#: What ``mixed_precision=True`` cost on CPUs without native bf16 (AVX2 AMD EPYCs; see the module docstring).
+EMULATED_BF16_SLOWDOWN = "a state CQN update took 8-24x its fp32 time"
 
 
 @functools.lru_cache(maxsize=1)
@@ -90,7 +91,7 @@ def use_bf16(setting: bool | str, device: th.device | str) -> bool:
         where = "this GPU" if th.device(device).type == "cuda" else f"this CPU ({cpu_model()}, no AMX or AVX-512 BF16)"
         warnings.warn(
             f"mixed_precision=True on {where}: bf16 is emulated here and slow ({EMULATED_BF16_SLOWDOWN} on "
-            "an AVX2-only CPU). Use mixed_precision='auto' (bf16 only where it is native) or False.",
+            "AVX2-only CPUs). Use mixed_precision='auto' (bf16 only where it is native) or False.",
             stacklevel=3,
         )
     return bool(setting)
