@@ -83,6 +83,7 @@ class Trunks(nn.Module):
         (:func:`orthogonal_init` does)."""
         for layer in self.layers:
             linear = layer[0]
+            assert isinstance(linear, nn.Linear)
             if linear.bias is not None:
                 bound = 1.0 / math.sqrt(linear.in_features)
                 nn.init.uniform_(linear.bias, -bound, bound)
