@@ -82,6 +82,7 @@ class Trunks(nn.Module):
         ``Linear`` of fan-in ``d``). Call it again after an init hook that zeroes biases
         (:func:`orthogonal_init` does)."""
         for layer in self.layers:
+            assert isinstance(layer, nn.Sequential)
             linear = layer[0]
             assert isinstance(linear, nn.Linear)
             if linear.bias is not None:
