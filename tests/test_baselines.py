@@ -59,3 +59,25 @@ def test_bc_runs_on_several_envs_and_refuses_to_train_without_demos():
         model.pretrain(1)
     model.add_demonstrations(toy.precision_demos(4))
     model.pretrain(2)
+
+
+def test_cbc_is_cqn_with_bc_only_trained_offline_and_flat_online():
+    from sb3_c2f import CQN
+    from sb3_c2f.baselines import CBC
+
+    kwargs = {"demonstrations": toy.precision_demos(32, dim=1), "batch_size": 8, "demo_batch_size": 8,
+              "policy_kwargs": {"net_arch": [16]}, "seed": 0}  # fmt: skip
+    import gymnasium as gym
+
+    env = gym.make(toy.PRECISION_ID, dim=1)
+    model = CBC("MlpPolicy", env, offline_updates=5, **kwargs)
+    assert isinstance(model, CQN) and model.rl_coef == 0.0
+    with pytest.raises(ValueError, match="rl_coef=0"):
+        CBC("MlpPolicy", env, rl_coef=0.1, **kwargs)
+    before = {k: v.clone() for k, v in model.policy.state_dict().items()}
+    model.pretrain()
+    assert model._n_updates == 5
+    trained = {k: v.clone() for k, v in model.policy.state_dict().items()}
+    assert any(not th.equal(before[k], v) for k, v in trained.items())
+    model.learn(20)
+    assert model._n_updates == 5 and all(th.equal(trained[k], v) for k, v in model.policy.state_dict().items())

@@ -38,6 +38,7 @@ TINY = {
     "tqc": {"learning_starts": 0, "batch_size": 8, "policy_kwargs": "dict(net_arch=[16], n_quantiles=5)"},
     "crossq": {"learning_starts": 0, "batch_size": 8, "policy_kwargs": "dict(net_arch=dict(pi=[16], qf=[16]))"},
     "bc": {"batch_size": 8, "offline_updates": 20, "policy_kwargs": "dict(net_arch=[16])"},
+    "cbc": {"batch_size": 8, "demo_batch_size": 8, "offline_updates": 5, "policy_kwargs": "dict(net_arch=[16])"},
 }
 
 
@@ -300,22 +301,23 @@ def test_write_configs_puts_overrides_on_the_packaged_entries(tmp_path):
             assert algos.load_hyperparams(algo, task, conf) == {**algos.load_hyperparams(algo, task), "batch_size": 16}
 
 
-def test_bc_learns_offline_before_step_0_and_its_curve_is_flat(tmp_path, tiny_conf):
+def test_bc_and_cbc_learn_offline_before_step_0_and_their_curves_are_flat(tmp_path, tiny_conf):
     out = tmp_path / "bench"
-    assert cli.main(_args(out, tiny_conf, ["bc"], 200)) == 0
-    run_dir = out / "bc" / "C2F-FineReach-v0_1"
-    ev = load_evaluations(run_dir / "evaluations.npz")
-    assert ev["timesteps"].tolist() == [0, 100, 200]
-    assert (ev["results"] == ev["results"][0]).all()  # deterministic policy, same eval seeds, no online learning
-    info = json.loads((run_dir / "run.json").read_text())
-    assert info["pretrain_updates"] == 20 and info["status"] == "finished"
-    assert info["commit"] is None or len(info["commit"]) == 40
-    assert info["hardware"]["cpu_capability"]
-    assert "| C2F/FineReach-v0 | bc |" in (out / "results.md").read_text()
+    assert cli.main(_args(out, tiny_conf, ["bc", "cbc"], 200, workers="2")) == 0
+    for algo, updates in (("bc", 20), ("cbc", 5)):
+        run_dir = out / algo / "C2F-FineReach-v0_1"
+        ev = load_evaluations(run_dir / "evaluations.npz")
+        assert ev["timesteps"].tolist() == [0, 100, 200]
+        assert (ev["results"] == ev["results"][0]).all()  # deterministic policy, same eval seeds, no online learning
+        info = json.loads((run_dir / "run.json").read_text())
+        assert info["pretrain_updates"] == updates and info["status"] == "finished"
+        assert info["commit"] is None or len(info["commit"]) == 40
+        assert info["hardware"]["cpu_capability"]
+        assert f"| C2F/FineReach-v0 | {algo} |" in (out / "results.md").read_text()
 
 
 def test_bad_input_gives_clear_errors(tmp_path):
-    with pytest.raises(SystemExit, match="Unknown algorithm.*choose from cqn, arsq, bc, sac, td3, tqc, crossq"):
+    with pytest.raises(SystemExit, match="Unknown algorithm.*choose from cqn, arsq, bc, cbc, sac, td3, tqc, crossq"):
         cli.main(["--algos", "ppo", "--out", str(tmp_path)])
     with pytest.raises(SystemExit, match="unknown task.*C2F/FineReach-v0"):
         cli.main(["--tasks", "Pendulum-v1", "--out", str(tmp_path)])

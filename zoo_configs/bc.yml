@@ -2,7 +2,8 @@
 # head-to-head benchmark (python -m sb3_c2f.benchmark --algos bc ...; issue 22). BC is trained offline on the
 # scripted demos only: the runner runs its offline_updates (Adam steps of MSE on the demo actions) before the
 # first env step and evaluates it at step 0; the env steps of the run change nothing (a flat curve).
-# 512 x 512: the width of CQN's critic. demo_action_scaling as for every algorithm (the same action space).
+# 256 x 256: the width of CQN's critic in zoo_configs/cqn.yml. demo_action_scaling as for every algorithm (the same
+# action space).
 # One entry per registered task (rl-zoo3 looks ids up by name), each merged from the default anchor.
 default: &default
   policy: "MlpPolicy"
@@ -10,7 +11,7 @@ default: &default
   learning_rate: !!float 1e-3
   batch_size: 256
   offline_updates: 3000
-  policy_kwargs: "dict(net_arch=[512, 512])"
+  policy_kwargs: "dict(net_arch=[256, 256])"
 
 C2F/FineReach-v0:
   <<: *default

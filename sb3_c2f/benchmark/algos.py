@@ -3,7 +3,8 @@
 Every algorithm sees the same scripted episodes:
 
 - ``cqn`` and ``arsq`` take them as ``demonstrations=`` (their own demo-augmented buffer, BC loss);
-  ``bc`` (:class:`sb3_c2f.baselines.BC`) too, and learns from them offline only (``offline_updates``).
+  ``bc`` (:class:`sb3_c2f.baselines.BC`) and ``cbc`` (:class:`sb3_c2f.baselines.CBC`, CQN's BC loss
+  alone) too, and learn from them offline only (``offline_updates``).
 - ``sac``, ``td3`` (stable-baselines3), ``tqc`` and ``crossq`` (sb3-contrib) get
   :class:`BaselineDemoReplayBuffer` (a :class:`~sb3_c2f.common.buffers.DemoReplayBuffer`;
   ``BaselineDemoDictReplayBuffer`` for Dict observations) as their ``replay_buffer_class``; its
@@ -104,6 +105,7 @@ ALGOS: dict[str, AlgoInfo] = {
     "cqn": AlgoInfo("sb3_c2f", "CQN", True, "pip install sb3-c2f"),
     "arsq": AlgoInfo("sb3_c2f", "ARSQ", True, "pip install sb3-c2f"),
     "bc": AlgoInfo("sb3_c2f.baselines", "BC", True, "pip install sb3-c2f"),
+    "cbc": AlgoInfo("sb3_c2f.baselines", "CBC", True, "pip install sb3-c2f"),
     "sac": AlgoInfo("stable_baselines3", "SAC", False, "pip install stable-baselines3==2.9.2"),
     "td3": AlgoInfo("stable_baselines3", "TD3", False, "pip install stable-baselines3==2.9.2"),
     "tqc": AlgoInfo("sb3_contrib", "TQC", False, "pip install sb3-contrib==2.9.2"),
