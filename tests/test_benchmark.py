@@ -249,6 +249,16 @@ def test_aggregate_iqm_matches_hand_computed_values():
     assert mean == pytest.approx(0.4) and low == pytest.approx(0.4 - 4.302653 * 0.2 / 3**0.5, rel=1e-5)
 
 
+def test_probability_of_improvement_of_cqn_over_the_others_on_the_same_tasks():
+    tasks = {"cqn": ["a", "b"], "sac": ["a", "b"], "td3": ["a", "b"], "arsq": ["a"]}
+    better = np.ones((3, 2))
+    matrices = {"cqn": better, "sac": np.zeros((3, 2)), "td3": better.copy(), "arsq": np.ones((3, 1))}
+    p = report.probability_of_improvement(matrices, tasks, reps=200)
+    assert set(p) == {"sac", "td3"}  # arsq ran on other tasks
+    assert p["sac"][0] == pytest.approx(1.0) and p["td3"][0] == pytest.approx(0.5)  # ties count one half
+    assert p["sac"][1] <= p["sac"][0] <= p["sac"][2]
+
+
 def _run_data(
     seed: int, success: list[float], task: str = TASK, algo: str = "cqn", finished: bool = True
 ) -> report.RunData:

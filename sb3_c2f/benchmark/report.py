@@ -146,6 +146,38 @@ def aggregate_scores(
     }
 
 
+def probability_of_improvement(
+    matrices: dict[str, np.ndarray],
+    task_lists: dict[str, list[str]],
+    reference: str = "cqn",
+    reps: int = 2000,
+    seed: int = 0,
+) -> dict[str, tuple[float, float, float]]:
+    """``P(reference > algo)`` for every other algorithm run on the same tasks, with a 95% stratified-bootstrap
+    interval (rliable: the Mann-Whitney probability that a run of one beats a run of the other on a task,
+    averaged over tasks; Agarwal et al. 2021). 0.5 means no difference; above 0.5 the reference is better.
+
+    :param matrices: per algorithm, the ``(runs, tasks)`` matrix of final success rates
+    :param task_lists: the tasks of each matrix's columns
+    :return: per other algorithm, ``(point, low, high)``
+    """
+    if reference not in matrices:
+        return {}
+    library, metrics = _rliable()
+    pairs = {
+        algo: [matrices[reference], matrices[algo]]
+        for algo in matrices
+        if algo != reference and task_lists[algo] == task_lists[reference]
+    }
+    if not pairs:
+        return {}
+    points, intervals = _estimates(library, pairs, metrics.probability_of_improvement, reps, seed)
+    return {
+        algo: (float(np.squeeze(points[algo])), float(intervals[algo][0].item()), float(intervals[algo][1].item()))
+        for algo in pairs
+    }
+
+
 def aggregate_curves(
     curve_dict: dict[str, np.ndarray], reps: int = 500, seed: int = 0
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -334,6 +366,18 @@ def markdown(runs: list[RunData], reps: int = 2000, title: str = "Head-to-head b
             lines.append(f"| {algo} | {n_tasks} | {n_seeds} | {_ci(*s['iqm'])} | {_ci(*s['mean'])} |")
         if len({tuple(t) for t in task_lists.values()}) > 1:
             lines += ["", "The algorithms ran on different task sets: compare their aggregates with care."]
+        improvement = probability_of_improvement(matrices, task_lists, reps=reps)
+        if improvement:
+            lines += [
+                "",
+                "Probability of improvement of CQN over each algorithm run on the same tasks (rliable: the chance "
+                "that a CQN run beats a run of the other on a task, averaged over tasks; 0.5 is a tie), 95% "
+                "stratified-bootstrap CI.",
+                "",
+                "| algo | P(cqn > algo) [95% CI] |",
+                "|---|---|",
+            ]
+            lines += [f"| {algo} | {p:.2f} [{low:.2f}, {high:.2f}] |" for algo, (p, low, high) in improvement.items()]
     return "\n".join(lines) + "\n"
 
 
