@@ -18,7 +18,7 @@ import csv
 import io
 import math
 import warnings
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -116,7 +116,7 @@ def _rliable() -> tuple[Any, Any]:
     return library, metrics
 
 
-def _estimates(library: Any, scores: dict[str, np.ndarray], func: Any, reps: int, seed: int) -> tuple[Any, Any]:
+def _estimates(library: Any, scores: Mapping[str, Any], func: Any, reps: int, seed: int) -> tuple[Any, Any]:
     with warnings.catch_warnings():
         # rliable hands arch a RandomState, which arch deprecates; a fixed seed keeps reports reproducible.
         warnings.simplefilter("ignore", FutureWarning)
