@@ -81,3 +81,50 @@ def test_cbc_is_cqn_with_bc_only_trained_offline_and_flat_online():
     assert any(not th.equal(before[k], v) for k, v in trained.items())
     model.learn(20)
     assert model._n_updates == 5 and all(th.equal(trained[k], v) for k, v in model.policy.state_dict().items())
+
+
+def td3bc_with_demos(n_demos=4):
+    import gymnasium as gym
+
+    from sb3_c2f.baselines import TD3BC
+    from sb3_c2f.benchmark import algos
+
+    model = algos.build_model(
+        "td3bc", gym.make(toy.PRECISION_ID), {"policy": "MlpPolicy", "learning_starts": 0, "batch_size": 8,
+        "policy_kwargs": "dict(net_arch=[16])"}, toy.precision_demos(n_demos), seed=0, budget=40,
+    )  # fmt: skip
+    assert isinstance(model, TD3BC)
+    return model
+
+
+def test_td3bc_bc_term_is_the_mse_on_the_demo_rows_only():
+    model = td3bc_with_demos()
+    th.manual_seed(0)
+    obs, actions = th.rand(6, 3) * 2 - 1, th.rand(6, 3) * 2 - 1
+    is_demo = th.tensor([1, 0, 1, 0, 0, 1], dtype=th.bool)
+    loss, stats = model.actor_loss(obs, actions, is_demo)
+    with th.no_grad():
+        pi = model.actor(obs)
+        q = model.critic.q1_forward(obs, pi)
+    bc = ((pi[is_demo] - actions[is_demo]) ** 2).mean()  # by hand: demo rows, every action dimension
+    th.testing.assert_close(stats["bc_loss"], bc)
+    th.testing.assert_close(stats["lambda"], 2.5 / q.abs().mean())
+    th.testing.assert_close(loss.detach(), -2.5 / q.abs().mean() * q.mean() + bc)
+    everywhere = ((pi - actions) ** 2).mean()  # the mutation: BC over all rows
+    assert not th.isclose(stats["bc_loss"], everywhere)
+    _, no_demos = model.actor_loss(obs, actions, th.zeros(6, dtype=th.bool))
+    assert no_demos["bc_loss"] == 0
+
+
+def test_td3bc_trains_on_the_runner_demo_buffer_and_refuses_a_buffer_without_demo_flags():
+    from stable_baselines3.common.buffers import ReplayBuffer
+
+    from sb3_c2f.baselines import TD3BC
+
+    model = td3bc_with_demos()
+    model.learn(30)
+    assert model._n_updates > 0
+    plain = TD3BC("MlpPolicy", toy.PRECISION_ID, learning_starts=0, batch_size=4, replay_buffer_class=ReplayBuffer,
+                  policy_kwargs={"net_arch": [8]})  # fmt: skip
+    with pytest.raises(TypeError, match="flags demo rows"):
+        plain.learn(6)

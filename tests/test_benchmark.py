@@ -35,6 +35,7 @@ TINY = {
     "cqn": {"learning_starts": 0, "batch_size": 8, "demo_batch_size": 8, "policy_kwargs": "dict(net_arch=[16, 16])"},
     "sac": {"learning_starts": 0, "batch_size": 8, "policy_kwargs": "dict(net_arch=[16, 16])"},
     "td3": {"learning_starts": 0, "batch_size": 8, "noise_type": "normal", "policy_kwargs": "dict(net_arch=[16])"},
+    "td3bc": {"learning_starts": 0, "batch_size": 8, "noise_type": "normal", "policy_kwargs": "dict(net_arch=[16])"},
     "tqc": {"learning_starts": 0, "batch_size": 8, "policy_kwargs": "dict(net_arch=[16], n_quantiles=5)"},
     "crossq": {"learning_starts": 0, "batch_size": 8, "policy_kwargs": "dict(net_arch=dict(pi=[16], qf=[16]))"},
     "bc": {"batch_size": 8, "offline_updates": 20, "policy_kwargs": "dict(net_arch=[16])"},
@@ -327,7 +328,8 @@ def test_bc_and_cbc_learn_offline_before_step_0_and_their_curves_are_flat(tmp_pa
 
 
 def test_bad_input_gives_clear_errors(tmp_path):
-    with pytest.raises(SystemExit, match="Unknown algorithm.*choose from cqn, arsq, bc, cbc, sac, td3, tqc, crossq"):
+    choices = "cqn, arsq, bc, cbc, sac, td3, td3bc, tqc, crossq"
+    with pytest.raises(SystemExit, match=f"Unknown algorithm.*choose from {choices}"):
         cli.main(["--algos", "ppo", "--out", str(tmp_path)])
     with pytest.raises(SystemExit, match="unknown task.*C2F/FineReach-v0"):
         cli.main(["--tasks", "Pendulum-v1", "--out", str(tmp_path)])
@@ -354,7 +356,7 @@ def test_zoo_configs_are_package_data():
     assert (config_dir() / "sac.yml").exists()
 
 
-@pytest.mark.parametrize("algo", ["sac", "td3", "tqc", "crossq"])
+@pytest.mark.parametrize("algo", ["sac", "td3", "td3bc", "tqc", "crossq"])
 def test_baselines_train_on_demo_buffer_batches(algo, tmp_path):
     cls = algos.ALGOS[algo].load()
     # SB3 2.9 baselines bootstrap with replay_data.discounts (n-step returns) when the buffer gives them.
