@@ -128,3 +128,78 @@ def test_td3bc_trains_on_the_runner_demo_buffer_and_refuses_a_buffer_without_dem
                   policy_kwargs={"net_arch": [8]})  # fmt: skip
     with pytest.raises(TypeError, match="flags demo rows"):
         plain.learn(6)
+
+
+def drqv2plus_with_demos():
+    import gymnasium as gym
+
+    from sb3_c2f.baselines import DrQV2Plus
+    from sb3_c2f.benchmark import algos
+
+    model = algos.build_model(
+        "drqv2plus", gym.make(toy.PRECISION_ID), {"policy": "MlpPolicy", "learning_starts": 0, "batch_size": 8,
+        "policy_kwargs": "dict(net_arch=[16], num_atoms=11)"}, toy.precision_demos(4), seed=0, budget=40,
+    )  # fmt: skip
+    assert isinstance(model, DrQV2Plus)
+    return model
+
+
+def test_drqv2plus_actor_loss_has_the_bc_term_on_demo_rows_only():
+    model = drqv2plus_with_demos()
+    th.manual_seed(0)
+    obs, actions = th.rand(6, 3) * 2 - 1, th.rand(6, 3) * 2 - 1
+    is_demo = th.tensor([1, 0, 1, 0, 0, 1], dtype=th.bool)
+    loss, stats = model.actor_loss(obs, actions, is_demo)
+    with th.no_grad():
+        mu = model.actor(obs)
+        q = model.q_values(model.critic(obs, mu)).min(dim=1).values
+    bc = ((mu[is_demo] - actions[is_demo]) ** 2).sum(-1).mean()  # the authors': summed over dims, mean over demos
+    th.testing.assert_close(stats["bc_loss"], bc)
+    th.testing.assert_close(loss.detach(), -q.mean() + 1.0 * bc)
+    assert not th.isclose(stats["bc_loss"], ((mu - actions) ** 2).sum(-1).mean())  # mutation: BC on every row
+
+
+def test_drqv2plus_critic_target_is_the_c51_projection_cqn_uses(monkeypatch):
+    from sb3_c2f.baselines import drqv2plus
+    from sb3_c2f.common import distributional
+
+    model = drqv2plus_with_demos()
+    assert drqv2plus.project is distributional.project  # one implementation for both algorithms
+    calls = []
+
+    def spy(*args):
+        calls.append(args)
+        return distributional.project(*args)
+
+    monkeypatch.setattr(drqv2plus, "project", spy)
+    batch = model.replay_buffer.sample(8)
+    th.manual_seed(1)
+    target = model.critic_target_distribution(batch)
+    ((probs, support, rewards, discounts),) = calls
+    assert target.shape == (len(batch.rewards), 11) and th.allclose(target.sum(-1), th.ones(len(target)))
+    th.testing.assert_close(support, th.linspace(-2.0, 2.0, 11))
+    th.testing.assert_close(discounts, ((1 - batch.dones) * batch.discounts).view(-1))
+    th.testing.assert_close(rewards, batch.rewards.view(-1))
+    # By hand: the head with the smaller expected value at (s', mu'(s') + clipped noise) is the one projected.
+    th.manual_seed(1)
+    with th.no_grad():
+        noise = batch.actions.clone().normal_(0, 0.01).clamp(-0.3, 0.3)
+        next_actions = (model.actor_target(batch.next_observations) + noise).clamp(-1, 1)
+        heads = [th.softmax(z, -1) for z in model.critic_target(batch.next_observations, next_actions)]
+    means = th.stack([h @ support for h in heads], dim=1)
+    expected = th.where((means[:, 0] <= means[:, 1]).unsqueeze(-1), heads[0], heads[1])
+    th.testing.assert_close(probs, expected)
+
+
+def test_drqv2plus_learns_saves_and_loads(tmp_path):
+    import gymnasium as gym
+
+    from sb3_c2f.baselines import DrQV2Plus
+
+    model = drqv2plus_with_demos()
+    model.learn(30)
+    model.save(tmp_path / "m.zip")
+    loaded = DrQV2Plus.load(tmp_path / "m.zip", env=gym.make(toy.PRECISION_ID))
+    obs = np.random.default_rng(0).uniform(-0.8, 0.8, (5, 3)).astype(np.float32)
+    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
+    assert loaded.policy.num_atoms == 11 and loaded.bc_lambda == 1.0

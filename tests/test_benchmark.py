@@ -36,6 +36,7 @@ TINY = {
     "sac": {"learning_starts": 0, "batch_size": 8, "policy_kwargs": "dict(net_arch=[16, 16])"},
     "td3": {"learning_starts": 0, "batch_size": 8, "noise_type": "normal", "policy_kwargs": "dict(net_arch=[16])"},
     "td3bc": {"learning_starts": 0, "batch_size": 8, "noise_type": "normal", "policy_kwargs": "dict(net_arch=[16])"},
+    "drqv2plus": {"learning_starts": 0, "batch_size": 8, "policy_kwargs": "dict(net_arch=[16], num_atoms=11)"},
     "tqc": {"learning_starts": 0, "batch_size": 8, "policy_kwargs": "dict(net_arch=[16], n_quantiles=5)"},
     "crossq": {"learning_starts": 0, "batch_size": 8, "policy_kwargs": "dict(net_arch=dict(pi=[16], qf=[16]))"},
     "bc": {"batch_size": 8, "offline_updates": 20, "policy_kwargs": "dict(net_arch=[16])"},
@@ -328,7 +329,7 @@ def test_bc_and_cbc_learn_offline_before_step_0_and_their_curves_are_flat(tmp_pa
 
 
 def test_bad_input_gives_clear_errors(tmp_path):
-    choices = "cqn, arsq, bc, cbc, sac, td3, td3bc, tqc, crossq"
+    choices = "cqn, arsq, bc, cbc, sac, td3, td3bc, drqv2plus, tqc, crossq"
     with pytest.raises(SystemExit, match=f"Unknown algorithm.*choose from {choices}"):
         cli.main(["--algos", "ppo", "--out", str(tmp_path)])
     with pytest.raises(SystemExit, match="unknown task.*C2F/FineReach-v0"):
@@ -356,11 +357,11 @@ def test_zoo_configs_are_package_data():
     assert (config_dir() / "sac.yml").exists()
 
 
-@pytest.mark.parametrize("algo", ["sac", "td3", "td3bc", "tqc", "crossq"])
+@pytest.mark.parametrize("algo", ["sac", "td3", "td3bc", "drqv2plus", "tqc", "crossq"])
 def test_baselines_train_on_demo_buffer_batches(algo, tmp_path):
     cls = algos.ALGOS[algo].load()
     # SB3 2.9 baselines bootstrap with replay_data.discounts (n-step returns) when the buffer gives them.
-    assert "replay_data.discounts" in inspect.getsource(cls.train)
+    assert "replay_data.discounts" in inspect.getsource(cls)
     demos = c2f_envs.fine_reach_demos(2, seed=0)
     env = gym.make(TASK)
     model = algos.build_model(algo, env, {"policy": "MlpPolicy", **TINY[algo]}, demos, seed=0, budget=40)

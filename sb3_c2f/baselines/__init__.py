@@ -3,13 +3,15 @@
 - :class:`BC`: plain behaviour cloning (an MLP, MSE on the demos' actions), offline.
 - :class:`CBC`: CQN trained with its BC loss only (``rl_coef=0``; CQN paper, Table 1c), offline.
 
-and an RL baseline with a BC objective:
+and RL baselines with a BC objective, as the CQN paper's baselines have one:
 
+- :class:`DrQV2Plus`: the CQN paper's strong baseline (DrQ-v2 with a C51 critic and a BC term), state-based.
 - :class:`TD3BC`: TD3 with the TD3+BC actor loss (Fujimoto and Gu, 2021) on the demo rows.
 """
 
 from sb3_c2f.baselines.bc import BC
 from sb3_c2f.baselines.cbc import CBC
+from sb3_c2f.baselines.drqv2plus import DrQV2Plus
 from sb3_c2f.baselines.td3bc import TD3BC
 
-__all__ = ["BC", "CBC", "TD3BC"]
+__all__ = ["BC", "CBC", "DrQV2Plus", "TD3BC"]

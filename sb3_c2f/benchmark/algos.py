@@ -13,8 +13,8 @@ Every algorithm sees the same scripted episodes:
   ``policy.scale_action``). A batch of the algorithm's ``batch_size`` rows holds
   ``demo_batch_size`` demo rows (default: half, the 50/50 batches of RLPD) and online rows for the
   rest. The baselines' losses are unchanged: they read ``rewards``, ``dones`` and ``discounts``
-  (n-step returns when ``n_steps > 1``) and ignore ``is_demo``; ``td3bc``
-  (:class:`sb3_c2f.baselines.TD3BC`) reads it for its BC term.
+  (n-step returns when ``n_steps > 1``) and ignore ``is_demo``; ``td3bc`` and ``drqv2plus``
+  (:class:`sb3_c2f.baselines.TD3BC`, :class:`sb3_c2f.baselines.DrQV2Plus`) read it for their BC terms.
 
 Hyperparameters come from ``zoo_configs/<algo>.yml`` (rl-zoo3 format). Keys that are not
 arguments of the algorithm:
@@ -110,6 +110,7 @@ ALGOS: dict[str, AlgoInfo] = {
     "sac": AlgoInfo("stable_baselines3", "SAC", False, "pip install stable-baselines3==2.9.2"),
     "td3": AlgoInfo("stable_baselines3", "TD3", False, "pip install stable-baselines3==2.9.2"),
     "td3bc": AlgoInfo("sb3_c2f.baselines", "TD3BC", False, "pip install sb3-c2f"),
+    "drqv2plus": AlgoInfo("sb3_c2f.baselines", "DrQV2Plus", False, "pip install sb3-c2f"),
     "tqc": AlgoInfo("sb3_contrib", "TQC", False, "pip install sb3-contrib==2.9.2"),
     "crossq": AlgoInfo("sb3_contrib", "CrossQ", False, "pip install sb3-contrib==2.9.2"),
 }
