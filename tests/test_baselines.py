@@ -83,22 +83,19 @@ def test_cbc_is_cqn_with_bc_only_trained_offline_and_flat_online():
     assert model._n_updates == 5 and all(th.equal(trained[k], v) for k, v in model.policy.state_dict().items())
 
 
-def td3bc_with_demos(n_demos=4):
+def runner_model(algo, **policy_kwargs):
+    """``algo`` built as the benchmark runner builds it, with 4 precision demos in its demo store."""
     import gymnasium as gym
 
-    from sb3_c2f.baselines import TD3BC
     from sb3_c2f.benchmark import algos
 
-    model = algos.build_model(
-        "td3bc", gym.make(toy.PRECISION_ID), {"policy": "MlpPolicy", "learning_starts": 0, "batch_size": 8,
-        "policy_kwargs": "dict(net_arch=[16])"}, toy.precision_demos(n_demos), seed=0, budget=40,
-    )  # fmt: skip
-    assert isinstance(model, TD3BC)
-    return model
+    kwargs = ", ".join(f"{k}={v!r}" for k, v in {"net_arch": [16], **policy_kwargs}.items())
+    config = {"policy": "MlpPolicy", "learning_starts": 0, "batch_size": 8, "policy_kwargs": f"dict({kwargs})"}
+    return algos.build_model(algo, gym.make(toy.PRECISION_ID), config, toy.precision_demos(4), seed=0, budget=40)
 
 
 def test_td3bc_bc_term_is_the_mse_on_the_demo_rows_only():
-    model = td3bc_with_demos()
+    model = runner_model("td3bc")
     th.manual_seed(0)
     obs, actions = th.rand(6, 3) * 2 - 1, th.rand(6, 3) * 2 - 1
     is_demo = th.tensor([1, 0, 1, 0, 0, 1], dtype=th.bool)
@@ -121,7 +118,7 @@ def test_td3bc_trains_on_the_runner_demo_buffer_and_refuses_a_buffer_without_dem
 
     from sb3_c2f.baselines import TD3BC
 
-    model = td3bc_with_demos()
+    model = runner_model("td3bc")
     model.learn(30)
     assert model._n_updates > 0
     plain = TD3BC("MlpPolicy", toy.PRECISION_ID, learning_starts=0, batch_size=4, replay_buffer_class=ReplayBuffer,
@@ -130,22 +127,8 @@ def test_td3bc_trains_on_the_runner_demo_buffer_and_refuses_a_buffer_without_dem
         plain.learn(6)
 
 
-def drqv2plus_with_demos():
-    import gymnasium as gym
-
-    from sb3_c2f.baselines import DrQV2Plus
-    from sb3_c2f.benchmark import algos
-
-    model = algos.build_model(
-        "drqv2plus", gym.make(toy.PRECISION_ID), {"policy": "MlpPolicy", "learning_starts": 0, "batch_size": 8,
-        "policy_kwargs": "dict(net_arch=[16], num_atoms=11)"}, toy.precision_demos(4), seed=0, budget=40,
-    )  # fmt: skip
-    assert isinstance(model, DrQV2Plus)
-    return model
-
-
 def test_drqv2plus_actor_loss_has_the_bc_term_on_demo_rows_only():
-    model = drqv2plus_with_demos()
+    model = runner_model("drqv2plus", num_atoms=11)
     th.manual_seed(0)
     obs, actions = th.rand(6, 3) * 2 - 1, th.rand(6, 3) * 2 - 1
     is_demo = th.tensor([1, 0, 1, 0, 0, 1], dtype=th.bool)
@@ -163,7 +146,7 @@ def test_drqv2plus_critic_target_is_the_c51_projection_cqn_uses(monkeypatch):
     from sb3_c2f.baselines import drqv2plus
     from sb3_c2f.common import distributional
 
-    model = drqv2plus_with_demos()
+    model = runner_model("drqv2plus", num_atoms=11)
     assert drqv2plus.project is distributional.project  # one implementation for both algorithms
     calls = []
 
@@ -196,7 +179,7 @@ def test_drqv2plus_learns_saves_and_loads(tmp_path):
 
     from sb3_c2f.baselines import DrQV2Plus
 
-    model = drqv2plus_with_demos()
+    model = runner_model("drqv2plus", num_atoms=11)
     model.learn(30)
     model.save(tmp_path / "m.zip")
     loaded = DrQV2Plus.load(tmp_path / "m.zip", env=gym.make(toy.PRECISION_ID))

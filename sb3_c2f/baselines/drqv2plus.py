@@ -41,6 +41,7 @@ from stable_baselines3.td3.policies import TD3Policy
 from torch import nn
 from torch.nn import functional as F
 
+from sb3_c2f.baselines.common import UpdateStats, sample_with_demo_flags
 from sb3_c2f.common.distributional import expectation, make_support, project
 from sb3_c2f.common.networks import Trunks
 
@@ -191,41 +192,26 @@ class DrQV2Plus(TD3):
         """One critic step (cross-entropy to the C51 target, summed over heads) and one actor step per update."""
         self.policy.set_training_mode(True)
         self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
-        critic_losses: list[float] = []
-        actor_losses: list[float] = []
-        parts: dict[str, list[float]] = {}
+        stats = UpdateStats()
         for _ in range(gradient_steps):
             self._n_updates += 1
-            replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
-            is_demo = getattr(replay_data, "is_demo", None)
-            if is_demo is None:
-                raise TypeError(
-                    "DrQV2Plus needs a replay buffer that flags demo rows (is_demo), got "
-                    f"{type(self.replay_buffer).__name__}: pass replay_buffer_class=sb3_c2f.DemoReplayBuffer and "
-                    "add the demos with add_episodes()"
-                )
+            replay_data, is_demo = sample_with_demo_flags(self, batch_size)
             target = self.critic_target_distribution(replay_data)
             logits = self.critic(replay_data.observations, replay_data.actions)
             critic_loss = sum(-(target * F.log_softmax(z, dim=-1)).sum(-1).mean() for z in logits)
             assert isinstance(critic_loss, th.Tensor)
-            critic_losses.append(critic_loss.item())
+            stats.add(critic_loss=critic_loss.detach())
             self.critic.optimizer.zero_grad()
             critic_loss.backward()
             self.critic.optimizer.step()
-            actor_loss, stats = self.actor_loss(replay_data.observations, replay_data.actions, is_demo)
-            actor_losses.append(actor_loss.item())
-            for key, value in stats.items():
-                parts.setdefault(key, []).append(value.item())
+            actor_loss, parts = self.actor_loss(replay_data.observations, replay_data.actions, is_demo)
+            stats.add(actor_loss=actor_loss.detach(), **parts)
             self.actor.optimizer.zero_grad()
             actor_loss.backward()
             self.actor.optimizer.step()
             polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
             polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record("train/critic_loss", np.mean(critic_losses))
-        self.logger.record("train/actor_loss", np.mean(actor_losses))
-        for key, values in parts.items():
-            self.logger.record(f"train/{key}", np.mean(values))
+        stats.record(self)
 
 
 __all__ = ["DrQV2Plus", "DrQV2PlusPolicy"]

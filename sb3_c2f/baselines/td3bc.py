@@ -17,11 +17,12 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
 import torch as th
 from stable_baselines3 import TD3
 from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
+
+from sb3_c2f.baselines.common import UpdateStats, sample_with_demo_flags
 
 
 class TD3BC(TD3):
@@ -55,19 +56,10 @@ class TD3BC(TD3):
         """TD3's update with :meth:`actor_loss` in the delayed actor step."""
         self.policy.set_training_mode(True)
         self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
-        actor_losses: list[float] = []
-        critic_losses: list[float] = []
-        parts: dict[str, list[float]] = {}
+        stats = UpdateStats()
         for _ in range(gradient_steps):
             self._n_updates += 1
-            replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
-            is_demo = getattr(replay_data, "is_demo", None)
-            if is_demo is None:
-                raise TypeError(
-                    "TD3BC needs a replay buffer that flags demo rows (is_demo), got "
-                    f"{type(self.replay_buffer).__name__}: pass replay_buffer_class=sb3_c2f.DemoReplayBuffer and "
-                    "add the demos with add_episodes()"
-                )
+            replay_data, is_demo = sample_with_demo_flags(self, batch_size)
             discounts = replay_data.discounts if replay_data.discounts is not None else self.gamma
             with th.no_grad():
                 noise = replay_data.actions.clone().normal_(0, self.target_policy_noise)
@@ -79,15 +71,13 @@ class TD3BC(TD3):
             current_q = self.critic(replay_data.observations, replay_data.actions)
             critic_loss = sum(F.mse_loss(q, target_q) for q in current_q)
             assert isinstance(critic_loss, th.Tensor)
-            critic_losses.append(critic_loss.item())
+            stats.add(critic_loss=critic_loss.detach())
             self.critic.optimizer.zero_grad()
             critic_loss.backward()
             self.critic.optimizer.step()
             if self._n_updates % self.policy_delay == 0:
-                actor_loss, stats = self.actor_loss(replay_data.observations, replay_data.actions, is_demo)
-                actor_losses.append(actor_loss.item())
-                for key, value in stats.items():
-                    parts.setdefault(key, []).append(value.item())
+                actor_loss, parts = self.actor_loss(replay_data.observations, replay_data.actions, is_demo)
+                stats.add(actor_loss=actor_loss.detach(), **parts)
                 self.actor.optimizer.zero_grad()
                 actor_loss.backward()
                 self.actor.optimizer.step()
@@ -95,12 +85,7 @@ class TD3BC(TD3):
                 polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
                 polyak_update(self.critic_batch_norm_stats, self.critic_batch_norm_stats_target, 1.0)
                 polyak_update(self.actor_batch_norm_stats, self.actor_batch_norm_stats_target, 1.0)
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record("train/critic_loss", np.mean(critic_losses))
-        if actor_losses:
-            self.logger.record("train/actor_loss", np.mean(actor_losses))
-            for key, values in parts.items():
-                self.logger.record(f"train/{key}", np.mean(values))
+        stats.record(self)
 
 
 __all__ = ["TD3BC"]

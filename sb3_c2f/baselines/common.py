@@ -1,0 +1,38 @@
+"""What the baselines with a BC term share: a batch whose demo rows are flagged, and per-update statistics."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+
+
+def sample_with_demo_flags(model: OffPolicyAlgorithm, batch_size: int) -> tuple[Any, th.Tensor]:
+    """A batch from ``model``'s replay buffer and its ``is_demo`` flags; a clear error for a buffer without them."""
+    replay_data = model.replay_buffer.sample(batch_size, env=model._vec_normalize_env)  # type: ignore[union-attr]
+    is_demo = getattr(replay_data, "is_demo", None)
+    if is_demo is None:
+        raise TypeError(
+            f"{type(model).__name__} needs a replay buffer that flags demo rows (is_demo), got "
+            f"{type(model.replay_buffer).__name__}: pass replay_buffer_class=sb3_c2f.DemoReplayBuffer and add the "
+            "demos with add_episodes() (the benchmark runner does both)"
+        )
+    return replay_data, is_demo
+
+
+class UpdateStats:
+    """Means of per-update values over one ``train()`` call, recorded as ``train/<name>``."""
+
+    def __init__(self) -> None:
+        self.values: dict[str, list[float]] = {}
+
+    def add(self, **values: th.Tensor | float) -> None:
+        for key, value in values.items():
+            self.values.setdefault(key, []).append(float(value))
+
+    def record(self, model: OffPolicyAlgorithm) -> None:
+        model.logger.record("train/n_updates", model._n_updates, exclude="tensorboard")
+        for key, values in self.values.items():
+            model.logger.record(f"train/{key}", float(np.mean(values)))
