@@ -22,6 +22,13 @@ def sample_with_demo_flags(model: OffPolicyAlgorithm, batch_size: int) -> tuple[
     return replay_data, is_demo
 
 
+def smoothed_target_actions(model: Any, replay_data: Any) -> th.Tensor:
+    """TD3's target policy smoothing: ``clip(mu'(s') + clip(N(0, sigma), -c, c), -1, 1)`` (the model's noise and clip)."""
+    noise = replay_data.actions.clone().normal_(0, model.target_policy_noise)
+    noise = noise.clamp(-model.target_noise_clip, model.target_noise_clip)
+    return (model.actor_target(replay_data.next_observations) + noise).clamp(-1, 1)
+
+
 class UpdateStats:
     """Means of per-update values over one ``train()`` call, recorded as ``train/<name>``."""
 

@@ -41,7 +41,7 @@ from stable_baselines3.td3.policies import TD3Policy
 from torch import nn
 from torch.nn import functional as F
 
-from sb3_c2f.baselines.common import UpdateStats, sample_with_demo_flags
+from sb3_c2f.baselines.common import UpdateStats, sample_with_demo_flags, smoothed_target_actions
 from sb3_c2f.common.distributional import expectation, make_support, project
 from sb3_c2f.common.networks import Trunks
 
@@ -168,9 +168,7 @@ class DrQV2Plus(TD3):
     def critic_target_distribution(self, replay_data: Any) -> th.Tensor:
         """C51 target: the next-state distribution of the head with the smaller expected value, projected."""
         with th.no_grad():
-            noise = replay_data.actions.clone().normal_(0, self.target_policy_noise)
-            noise = noise.clamp(-self.target_noise_clip, self.target_noise_clip)
-            next_actions = (self.actor_target(replay_data.next_observations) + noise).clamp(-1, 1)
+            next_actions = smoothed_target_actions(self, replay_data)
             logits = self.critic_target(replay_data.next_observations, next_actions)
             probs = th.stack([F.softmax(z, dim=-1) for z in logits], dim=1)  # [N, heads, atoms]
             lowest = (probs @ self.policy.support).argmin(dim=1)

@@ -22,7 +22,7 @@ from stable_baselines3 import TD3
 from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
-from sb3_c2f.baselines.common import UpdateStats, sample_with_demo_flags
+from sb3_c2f.baselines.common import UpdateStats, sample_with_demo_flags, smoothed_target_actions
 
 
 class TD3BC(TD3):
@@ -62,9 +62,7 @@ class TD3BC(TD3):
             replay_data, is_demo = sample_with_demo_flags(self, batch_size)
             discounts = replay_data.discounts if replay_data.discounts is not None else self.gamma
             with th.no_grad():
-                noise = replay_data.actions.clone().normal_(0, self.target_policy_noise)
-                noise = noise.clamp(-self.target_noise_clip, self.target_noise_clip)
-                next_actions = (self.actor_target(replay_data.next_observations) + noise).clamp(-1, 1)
+                next_actions = smoothed_target_actions(self, replay_data)
                 next_q = th.cat(self.critic_target(replay_data.next_observations, next_actions), dim=1)
                 next_q = next_q.min(dim=1, keepdim=True)[0]
                 target_q = replay_data.rewards + (1 - replay_data.dones) * discounts * next_q
