@@ -23,7 +23,7 @@ def sample_with_demo_flags(model: OffPolicyAlgorithm, batch_size: int) -> tuple[
 
 
 def smoothed_target_actions(model: Any, replay_data: Any) -> th.Tensor:
-    """TD3's target policy smoothing: ``clip(mu'(s') + clip(N(0, sigma), -c, c), -1, 1)`` (the model's noise and clip)."""
+    """TD3's target policy smoothing: ``clip(mu'(s') + clip(N(0, sigma), -c, c), -1, 1)`` (model's sigma, c)."""
     noise = replay_data.actions.clone().normal_(0, model.target_policy_noise)
     noise = noise.clamp(-model.target_noise_clip, model.target_noise_clip)
     return (model.actor_target(replay_data.next_observations) + noise).clamp(-1, 1)
