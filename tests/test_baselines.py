@@ -186,3 +186,24 @@ def test_drqv2plus_learns_saves_and_loads(tmp_path):
     obs = np.random.default_rng(0).uniform(-0.8, 0.8, (5, 3)).astype(np.float32)
     np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
     assert loaded.policy.num_atoms == 11 and loaded.bc_lambda == 1.0
+
+
+def test_rlpd_has_layernorm_critic_ensembles_rlpd_entropy_and_a_random_pair_in_its_target(monkeypatch):
+    from sb3_c2f.baselines import RLPD
+
+    model = runner_model("rlpd", n_critics=6)
+    assert isinstance(model, RLPD) and model.critic.n_critics == 6
+    assert model.target_entropy == -3 / 2  # -|A| / 2
+    assert any(isinstance(m, th.nn.LayerNorm) for m in model.critic.q_networks[0])
+    drawn = []
+    real = th.randperm
+
+    def spy(n, **kwargs):
+        drawn.append(n)
+        return real(n, **kwargs)
+
+    monkeypatch.setattr(th, "randperm", spy)
+    model.learn(5)
+    assert drawn and set(drawn) == {6}  # one draw among the 6 critics per update
+    with pytest.raises(ValueError, match="num_min_qs"):
+        RLPD("MlpPolicy", toy.PRECISION_ID, num_min_qs=7, policy_kwargs={"net_arch": [8], "n_critics": 6})

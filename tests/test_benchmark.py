@@ -37,6 +37,7 @@ TINY = {
     "td3": {"learning_starts": 0, "batch_size": 8, "noise_type": "normal", "policy_kwargs": "dict(net_arch=[16])"},
     "td3bc": {"learning_starts": 0, "batch_size": 8, "noise_type": "normal", "policy_kwargs": "dict(net_arch=[16])"},
     "drqv2plus": {"learning_starts": 0, "batch_size": 8, "policy_kwargs": "dict(net_arch=[16], num_atoms=11)"},
+    "rlpd": {"learning_starts": 0, "batch_size": 8, "policy_kwargs": "dict(net_arch=[16], n_critics=4)"},
     "tqc": {"learning_starts": 0, "batch_size": 8, "policy_kwargs": "dict(net_arch=[16], n_quantiles=5)"},
     "crossq": {"learning_starts": 0, "batch_size": 8, "policy_kwargs": "dict(net_arch=dict(pi=[16], qf=[16]))"},
     "bc": {"batch_size": 8, "offline_updates": 20, "policy_kwargs": "dict(net_arch=[16])"},
@@ -329,7 +330,7 @@ def test_bc_and_cbc_learn_offline_before_step_0_and_their_curves_are_flat(tmp_pa
 
 
 def test_bad_input_gives_clear_errors(tmp_path):
-    choices = "cqn, arsq, bc, cbc, sac, td3, td3bc, drqv2plus, tqc, crossq"
+    choices = "cqn, arsq, bc, cbc, sac, td3, td3bc, drqv2plus, rlpd, tqc, crossq"
     with pytest.raises(SystemExit, match=f"Unknown algorithm.*choose from {choices}"):
         cli.main(["--algos", "ppo", "--out", str(tmp_path)])
     with pytest.raises(SystemExit, match="unknown task.*C2F/FineReach-v0"):
@@ -357,7 +358,7 @@ def test_zoo_configs_are_package_data():
     assert (config_dir() / "sac.yml").exists()
 
 
-@pytest.mark.parametrize("algo", ["sac", "td3", "td3bc", "drqv2plus", "tqc", "crossq"])
+@pytest.mark.parametrize("algo", ["sac", "td3", "td3bc", "drqv2plus", "rlpd", "tqc", "crossq"])
 def test_baselines_train_on_demo_buffer_batches(algo, tmp_path):
     cls = algos.ALGOS[algo].load()
     # SB3 2.9 baselines bootstrap with replay_data.discounts (n-step returns) when the buffer gives them.

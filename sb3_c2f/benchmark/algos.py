@@ -111,6 +111,7 @@ ALGOS: dict[str, AlgoInfo] = {
     "td3": AlgoInfo("stable_baselines3", "TD3", False, "pip install stable-baselines3==2.9.2"),
     "td3bc": AlgoInfo("sb3_c2f.baselines", "TD3BC", False, "pip install sb3-c2f"),
     "drqv2plus": AlgoInfo("sb3_c2f.baselines", "DrQV2Plus", False, "pip install sb3-c2f"),
+    "rlpd": AlgoInfo("sb3_c2f.baselines", "RLPD", False, "pip install sb3-c2f"),
     "tqc": AlgoInfo("sb3_contrib", "TQC", False, "pip install sb3-contrib==2.9.2"),
     "crossq": AlgoInfo("sb3_contrib", "CrossQ", False, "pip install sb3-contrib==2.9.2"),
 }
