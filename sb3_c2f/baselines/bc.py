@@ -111,6 +111,8 @@ class BC(TD3):
         """``n_updates`` (default: ``offline_updates``) Adam steps of the MSE between the actor's actions
         and the demos' (in ``[-1, 1]``)."""
         n_updates = self.offline_updates if n_updates is None else n_updates
+        if isinstance(n_updates, bool) or not isinstance(n_updates, int | np.integer) or n_updates < 1:
+            raise ValueError(f"pretrain(): n_updates must be a positive int, got {n_updates!r}")
         if self._demo_actions is None:
             raise RuntimeError("BC has no demonstrations: pass demonstrations= or call add_demonstrations() first")
         if getattr(self, "_logger", None) is None:
@@ -119,7 +121,7 @@ class BC(TD3):
             self._logger = configure_logger(self.verbose, self.tensorboard_log, "BC", True)
         self.policy.set_training_mode(True)
         optimizer = self.actor.optimizer
-        losses = []
+        losses: list[th.Tensor] = []
         for _ in range(n_updates):
             rows = np.random.randint(0, self.n_demo_rows, size=min(self.batch_size, self.n_demo_rows))
             obs = obs_as_tensor(_take(self._demo_obs, rows), self.device)
@@ -128,11 +130,11 @@ class BC(TD3):
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
-            losses.append(loss.item())
+            losses.append(loss.detach())
         self.policy.set_training_mode(False)
         self.n_bc_updates += n_updates
         self.actor_target.load_state_dict(self.actor.state_dict())
-        self.logger.record("train/bc_loss", float(np.mean(losses[-100:])))
+        self.logger.record("train/bc_loss", th.stack(losses[-100:]).mean().item())  # one sync, not one per update
         self.logger.record("train/n_bc_updates", self.n_bc_updates)
         self.logger.dump(step=self.num_timesteps)
 
