@@ -251,9 +251,7 @@ def main() -> None:
         for seed in args.seeds:
             for levels in args.levels:
                 todo.append(({"seed": seed, "levels": levels}, lambda s=seed, n=levels: run_precision(s, n, args)))
-    if args.task != "precision":
-        args.dim = args.tolerance = None
-    if args.task == "metaworld":
+    elif args.task == "metaworld":
         args.timesteps = args.timesteps or 6000
         args.eval_episodes = args.eval_episodes or 25
         args.demos = args.demos or 10
@@ -265,6 +263,8 @@ def main() -> None:
         args.eval_episodes = args.eval_episodes or 10
         for seed in args.seeds:
             todo.append(({"seed": seed}, lambda s=seed: run_pendulum(s, args)))
+    if args.task != "precision":
+        args.dim = args.tolerance = None  # settings of the precision task only
     check_settings(path, args)
     for key, run in todo:
         # Runs already in the file are skipped: a killed invocation resumes, and two processes with
