@@ -75,8 +75,43 @@ def run_task(task: str, seed: int, args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
-def summarise(runs: list[dict[str, Any]], threshold: float) -> dict[str, Any]:
-    """Per task: mean success over seeds; the tasks below ``threshold`` by suite."""
+def _category(task: str) -> tuple[str, int]:
+    """The task's category label and episode limit (``c2f_envs.tasks``); unknown ids form their own category."""
+    from c2f_envs.tasks import RS_TASKS, TASKS
+
+    spec = TASKS.get(task) or RS_TASKS.get(task)
+    return (spec.category, spec.max_episode_steps) if spec is not None else (task, 0)
+
+
+def choose_tasks(tasks: dict[str, Any], threshold: float, n_metaworld: int, n_robosuite: int) -> dict[str, list[str]]:
+    """The head-to-head's open tasks: the rule, so that nobody picks them by hand.
+
+    A task is open when BC's mean success is below ``threshold``. Each category of ``c2f_envs.tasks``
+    (button, lever, faucet, pick-and-place, push, ...) offers its open task with the highest BC success
+    (the most room above zero for every method within the grid's budget; ties: the shorter episode
+    limit, then the id), and the categories' offers are taken in that order, best first, up to
+    ``n_metaworld`` Meta-World and ``n_robosuite`` robosuite tasks: different kinds of task, none solved
+    by BC.
+    """
+
+    def rank(task: str) -> tuple[float, int, str]:
+        return (-tasks[task]["mean_success"], _category(task)[1], task)
+
+    chosen: dict[str, list[str]] = {}
+    for suite, prefix, n in (("metaworld", "C2F/MW-", n_metaworld), ("robosuite", "C2F/RS-", n_robosuite)):
+        best: dict[str, str] = {}
+        for task in sorted(
+            (t for t in tasks if t.startswith(prefix) and tasks[t]["mean_success"] < threshold), key=rank
+        ):
+            best.setdefault(_category(task)[0], task)
+        chosen[suite] = sorted(best.values(), key=rank)[:n]
+    return chosen
+
+
+def summarise(
+    runs: list[dict[str, Any]], threshold: float, n_metaworld: int = 6, n_robosuite: int = 2
+) -> dict[str, Any]:
+    """Per task: mean success over seeds; the tasks below ``threshold`` by suite; the chosen open tasks."""
     tasks: dict[str, Any] = {}
     for task in sorted({r["task"] for r in runs}):
         mine = sorted((r for r in runs if r["task"] == task), key=lambda r: r["seed"])
@@ -93,6 +128,7 @@ def summarise(runs: list[dict[str, Any]], threshold: float) -> dict[str, Any]:
             "metaworld": [t for t in below if t.startswith("C2F/MW-")],
             "robosuite": [t for t in below if t.startswith("C2F/RS-")],
         },
+        "chosen": choose_tasks(tasks, threshold, n_metaworld, n_robosuite),
     }
 
 
@@ -109,12 +145,12 @@ def markdown(data: dict[str, Any]) -> str:
         f"learning rate {a['learning_rate']}, {a['demos']} scripted demos (the runner's), no env interaction; "
         f"success of the deterministic policy on the runner's {a['eval_episodes']} held-out episodes.",
         "",
-        "| task | mean success | per seed |",
-        "| --- | --- | --- |",
+        "| task | category | mean success | per seed |",
+        "| --- | --- | --- | --- |",
     ]
     for task, v in sorted(s["tasks"].items(), key=lambda kv: (kv[1]["mean_success"], kv[0])):
         per_seed = ", ".join(f"{x:.0%}" for x in v["per_seed"])
-        lines.append(f"| {task} | {v['mean_success']:.0%} | {per_seed} |")
+        lines.append(f"| {task} | {_category(task)[0]} | {v['mean_success']:.0%} | {per_seed} |")
     below = s["below_threshold"]
     minutes = [(r["demo_seconds"] + r["train_seconds"] + r["eval_seconds"]) / 60 for r in data["runs"]]
     lines += [
@@ -122,6 +158,10 @@ def markdown(data: dict[str, Any]) -> str:
         f"Below {s['threshold']:.0%}: {len(below['metaworld'])} Meta-World "
         f"({', '.join(below['metaworld']) or 'none'}) and {len(below['robosuite'])} robosuite "
         f"({', '.join(below['robosuite']) or 'none'}).",
+        "",
+        f"Chosen for the head-to-head (`choose_tasks`: per category the open task with the highest BC "
+        f"success, categories best first): Meta-World {', '.join(s['chosen']['metaworld']) or 'none'}; "
+        f"robosuite {', '.join(s['chosen']['robosuite']) or 'none'}.",
         "",
         f"Runs: {len(minutes)}; minutes per run (demos + training + evaluation), mean "
         f"{np.mean(minutes) if minutes else 0:.1f}.",
@@ -150,6 +190,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--net-arch", type=int, nargs="+", default=[512, 512])
     parser.add_argument("--eval-episodes", type=int, default=25)
     parser.add_argument("--threshold", type=float, default=0.5, help="BC success below which a task is 'open'")
+    parser.add_argument(
+        "--choose",
+        type=int,
+        nargs=2,
+        default=[6, 2],
+        metavar=("MW", "RS"),
+        help="how many open Meta-World and robosuite tasks to choose for the head-to-head",
+    )
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--out", default=str(RESULTS / "bc_ceiling.json"))
     parser.add_argument("--summary-only", action="store_true")
@@ -174,13 +222,14 @@ def main(argv: list[str] | None = None) -> None:
             if result is not None:
                 data["runs"] = [r for r in data["runs"] if (r["task"], r["seed"]) != (result["task"], result["seed"])]
                 data["runs"].append(result)
-            data.update(
-                command="python benchmarks/bc_ceiling.py " + " ".join(sys.argv[1:] if argv is None else argv),
-                commit=source_commit(),
-                hardware=hardware_info(),
-                torch_threads=th.get_num_threads(),
-                summary=summarise(data["runs"], args.threshold),
-            )
+            if result is not None or "command" not in data:  # --summary-only keeps the runs' provenance
+                data.update(
+                    command="python benchmarks/bc_ceiling.py " + " ".join(sys.argv[1:] if argv is None else argv),
+                    commit=source_commit(),
+                    hardware=hardware_info(),
+                    torch_threads=th.get_num_threads(),
+                )
+            data["summary"] = summarise(data["runs"], args.threshold, *args.choose)
             write(path, data)
             return data
 

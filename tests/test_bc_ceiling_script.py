@@ -37,3 +37,26 @@ def test_bc_ceiling_runs_a_task_resumes_and_refuses_other_settings(tmp_path):
     assert len(json.loads(out.read_text())["runs"]) == 1
     with pytest.raises(SystemExit, match="holds runs made with"):
         script.main([*argv[:-2], "--updates", "6", "--out", str(out)])
+
+
+def test_choose_tasks_takes_one_open_task_per_category_best_first():
+    script = load_benchmark_script("bc_ceiling")
+    bc = {  # task: mean BC success
+        "C2F/MW-button-press-v3": 0.08,  # button
+        "C2F/MW-coffee-button-v3": 0.96,  # button, not open
+        "C2F/MW-faucet-close-v3": 0.16,  # faucet
+        "C2F/MW-dial-turn-v3": 0.30,  # faucet: beats faucet-close in its category
+        "C2F/MW-bin-picking-v3": 0.0,  # pick-and-place
+        "C2F/MW-pick-place-v3": 0.0,  # pick-and-place, tie with bin-picking: the shorter episode limit wins
+        "C2F/RS-Lift-v0": 0.24,
+        "C2F/RS-Door-v0": 0.0,
+        "C2F/RS-Stack-v0": 0.0,  # Door and Stack tie at 0: Stack's episode limit (150) is shorter than Door's (190)
+    }
+    tasks = {t: {"mean_success": v} for t, v in bc.items()}
+    chosen = script.choose_tasks(tasks, 0.5, n_metaworld=2, n_robosuite=2)
+    assert chosen == {
+        "metaworld": ["C2F/MW-dial-turn-v3", "C2F/MW-button-press-v3"],
+        "robosuite": ["C2F/RS-Lift-v0", "C2F/RS-Stack-v0"],
+    }
+    everything = script.choose_tasks(tasks, 0.5, n_metaworld=9, n_robosuite=9)["metaworld"]
+    assert everything == ["C2F/MW-dial-turn-v3", "C2F/MW-button-press-v3", "C2F/MW-pick-place-v3"]

@@ -1,7 +1,9 @@
 """Command line of the head-to-head benchmark (``python -m sb3_c2f.benchmark``, ``sb3-c2f-benchmark``).
 
-With no arguments it runs the default head-to-head: CQN against SAC on two state-based Meta-World
-tasks, the same 10 scripted demos, one seed (about 15 minutes on 2 CPU cores). Examples::
+With no arguments it runs the default head-to-head, a fair one: CQN against DrQ-v2+ (the CQN paper's
+strong baseline, with its BC term) and plain BC, on two state-based Meta-World tasks where BC with
+10 demos stays below 50% success (``benchmarks/results/bc_ceiling.md``), the same 10 scripted demos
+for all, one seed (about 15 minutes on 2 CPU cores). Examples::
 
     python -m sb3_c2f.benchmark
     python -m sb3_c2f.benchmark --tasks C2F/MW-drawer-open-v3 C2F/MW-button-press-v3 \\
@@ -26,9 +28,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-#: The default head-to-head (sized for about 15 minutes on 2 cores; see docs/benchmark.md).
-DEFAULT_TASKS = ("C2F/MW-drawer-close-v3", "C2F/MW-coffee-button-v3")
-DEFAULT_ALGOS = ("cqn", "sac")
+#: The default head-to-head (sized for about 15 minutes on 2 cores; see docs/benchmark.md): two of the fair
+#: grid's open tasks (benchmarks/h2h_fair.py; BC 16% and 44% in bc_ceiling.md) with the shortest episodes.
+DEFAULT_TASKS = ("C2F/MW-button-press-v3", "C2F/MW-faucet-close-v3")
+DEFAULT_ALGOS = ("cqn", "drqv2plus", "bc")
 DEFAULT_SEEDS = (0,)
 DEFAULT_STEPS = 3000
 DEFAULT_DEMOS = 10
@@ -197,6 +200,18 @@ def check_dataset(source: str, tasks: Sequence[str]) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = parser().parse_args(argv)
+    out = Path(args.out)
+    if args.report_only:
+        from sb3_c2f.benchmark.report import write_reports
+
+        _print_summary(write_reports(out, None, reps=args.bootstrap_reps))
+        return 0
+    return run_grid(build_specs(args), args, out)
+
+
+def build_specs(args: argparse.Namespace) -> list[Any]:
+    """Check the arguments, write each task's demos (or dataset) once, and return the grid
+    ``tasks x algos x seeds`` in that order (the order the runs are submitted in)."""
     from sb3_c2f.benchmark.algos import check_algos
     from sb3_c2f.benchmark.runner import RunSpec
 
@@ -218,34 +233,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     if min(eval_every, checkpoint_every) < 1:
         raise _fail("--eval-every and --checkpoint-every must be >= 1")
     out = Path(args.out)
-    from sb3_c2f.benchmark.report import write_reports
-
-    def grid(demos: dict[str, Path], threads: int = 1) -> list[RunSpec]:
-        return [
-            RunSpec(
-                task,
-                algo,
-                seed,
-                args.steps,
-                eval_every,
-                args.eval_episodes,
-                checkpoint_every,
-                str(demos[task]),
-                str(out),
-                args.conf_dir,
-                threads,
-                args.device,
-                args.pretrain,
-            )  # fmt: skip
-            for task in args.tasks
-            for algo in args.algos
-            for seed in args.seeds
-        ]
-
-    if args.report_only:
-        paths = write_reports(out, None, reps=args.bootstrap_reps)
-        _print_summary(paths)
-        return 0
     demos = {}
     for task in args.tasks:
         if args.dataset is None:
@@ -255,8 +242,26 @@ def main(argv: Sequence[str] | None = None) -> int:
             size = "" if args.dataset.startswith("minari:") else f", {args.demos} episodes"
             print(f"dataset: {task} ({args.dataset}{size}) ...", flush=True)
             demos[task] = dataset_file(out, task, args.dataset, args.demos)
-    specs = grid(demos)
-    return run_grid(specs, args, out)
+    return [
+        RunSpec(
+            task,
+            algo,
+            seed,
+            args.steps,
+            eval_every,
+            args.eval_episodes,
+            checkpoint_every,
+            str(demos[task]),
+            str(out),
+            args.conf_dir,
+            1,
+            args.device,
+            args.pretrain,
+        )  # fmt: skip
+        for task in args.tasks
+        for algo in args.algos
+        for seed in args.seeds
+    ]
 
 
 def run_grid(specs: list[Any], args: argparse.Namespace, out: Path) -> int:

@@ -1,0 +1,201 @@
+"""The fair head-to-head (issue 22): CQN against the papers' baselines with their BC term and the BC-alone controls.
+
+The grid, in one place:
+
+- Tasks: the open tasks :func:`bc_ceiling.choose_tasks` picks from ``benchmarks/results/bc_ceiling.json``
+  (plain BC with 10 demos below 50% success; per category the open task with the highest BC success;
+  6 Meta-World, 2 robosuite; :data:`OPEN_TASKS`), plus two tasks BC already solves as a sanity row
+  (:data:`EASY_TASKS`, from the first grid).
+- Algorithms: ``cqn drqv2plus bc`` on seeds 0, 1, 2; ``td3bc rlpd cbc sac`` on seeds 0, 1; ``arsq`` on
+  seeds 0, 1 of :data:`ARSQ_TASKS`. Everything else is the runner's: the same 10 scripted demos per task,
+  the packaged ``zoo_configs``, 10,000 env steps, the 25 held-out evaluation episodes at step 0 and every
+  1,000 steps.
+- Order: the runs are submitted in tiers, so that a grid stopped early (it takes days of CPU on 2 cores)
+  has the comparison's core first: (1) seeds 0 and 1 of cqn, drqv2plus and bc; (2) seeds 0 and 1 of the
+  other baselines; (3) seed 2 of cqn, drqv2plus and bc; (4) ARSQ. Within a tier: seed, task, algorithm.
+
+Usage::
+
+    python benchmarks/h2h_fair.py --list                      # the runs in submission order, and their state
+    python benchmarks/h2h_fair.py                             # run (resumes; finished runs are skipped)
+    python benchmarks/h2h_fair.py --tiers 1                   # only the first tier
+    python benchmarks/h2h_fair.py --report-only               # rewrite runs/h2h_fair's reports
+    python benchmarks/h2h_fair.py --snapshot-only             # copy reports and finished runs to the snapshot
+
+Run it from a git worktree pinned at one commit (each run's ``run.json`` records the commit). The reports
+(``results.md``, ``results.csv``, figures) are the runner's, in ``--out``. ``--snapshot``
+(``benchmarks/results/h2h_fair/``) keeps the reports and, under ``runs/``, the demo files and the small files
+of every finished run (``run.json``, ``evaluations.npz``, monitor and config files; no model, no
+checkpoint), which is all the runner needs to skip a run and the report to count it: a fresh checkout
+restores them into ``--out`` before running, so the grid goes on across machines and sessions
+(unfinished runs restart from step 0 there).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+#: ``choose_tasks`` on ``benchmarks/results/bc_ceiling.json`` (``tests/test_h2h_fair_script.py`` checks it).
+OPEN_TASKS: tuple[str, ...] = (
+    "C2F/MW-faucet-close-v3",
+    "C2F/MW-shelf-place-v3",
+    "C2F/MW-peg-insert-side-v3",
+    "C2F/MW-coffee-pull-v3",
+    "C2F/MW-disassemble-v3",
+    "C2F/MW-button-press-v3",
+    "C2F/RS-Lift-v0",
+    "C2F/RS-Door-v0",
+)
+#: BC solves these already (bc_ceiling: 100% and 96%): a sanity row, where RL must not fall below BC.
+EASY_TASKS = ("C2F/MW-drawer-open-v3", "C2F/MW-coffee-button-v3")
+#: ARSQ's tasks: the first three open Meta-World tasks.
+ARSQ_TASKS: tuple[str, ...] = OPEN_TASKS[:3]
+
+STEPS = 10_000
+EVAL_EVERY = 1_000
+#: (tier, algorithms, seeds, tasks or None for every task)
+PLAN: tuple[tuple[int, tuple[str, ...], tuple[int, ...], tuple[str, ...] | None], ...] = (
+    (1, ("cqn", "drqv2plus", "bc"), (0, 1), None),
+    (2, ("td3bc", "rlpd", "cbc", "sac"), (0, 1), None),
+    (3, ("cqn", "drqv2plus", "bc"), (2,), None),
+    (4, ("arsq",), (0, 1), ARSQ_TASKS),
+)
+
+
+def tasks() -> tuple[str, ...]:
+    return OPEN_TASKS + EASY_TASKS
+
+
+def planned(tiers: Sequence[int]) -> list[tuple[int, str, str, int]]:
+    """``(tier, task, algo, seed)`` of every planned run of ``tiers``, in submission order."""
+    runs = [
+        (tier, task, algo, seed)
+        for tier, algos, seeds, only in PLAN
+        if tier in tiers
+        for seed in seeds
+        for task in (only or tasks())
+        for algo in algos
+    ]
+    return sorted(runs, key=lambda r: (r[0], r[3]))  # stable: task then algo order kept within a seed
+
+
+def runner_args(argv: Sequence[str]) -> argparse.Namespace:
+    from sb3_c2f.benchmark.cli import parser
+
+    algos = sorted({a for _, algos, _, _ in PLAN for a in algos})
+    seeds = sorted({s for _, _, seeds, _ in PLAN for s in seeds})
+    return parser().parse_args(
+        ["--tasks", *tasks(), "--algos", *algos, "--seeds", *map(str, seeds), "--steps", str(STEPS),
+         "--eval-every", str(EVAL_EVERY), "--eval-episodes", "25", "--demos", "10", *argv]
+    )  # fmt: skip
+
+
+def specs(args: argparse.Namespace, tiers: Sequence[int]) -> list[Any]:
+    """The runner's specs of the planned runs, in :func:`planned` order."""
+    from sb3_c2f.benchmark.cli import build_specs
+
+    by_key = {(s.task, s.algo, s.seed): s for s in build_specs(args)}
+    return [by_key[(task, algo, seed)] for _, task, algo, seed in planned(tiers)]
+
+
+def _light_files(run_dir: Path) -> list[Path]:
+    """A run folder's files without models and checkpoints (a few hundred kB)."""
+    return [
+        f for f in run_dir.rglob("*")
+        if f.is_file() and f.suffix != ".zip" and "checkpoint" not in f.relative_to(run_dir).parts and f.name != ".lock"
+    ]  # fmt: skip
+
+
+def snapshot(out: Path, dest: Path, grid: Sequence[Any]) -> int:
+    """Copy the reports, the demo files and the finished runs' light files from ``out`` to ``dest``; returns
+    the number of finished runs copied."""
+    from sb3_c2f.benchmark.runner import run_status
+
+    dest.mkdir(parents=True, exist_ok=True)
+    for name in ("results.md", "results.csv", "learning_curves.png", "aggregate.png"):
+        if (out / name).exists():
+            shutil.copy2(out / name, dest / name)
+    for demo in (out / "demos").glob("*.npz"):
+        (dest / "runs" / "demos").mkdir(parents=True, exist_ok=True)
+        shutil.copy2(demo, dest / "runs" / "demos" / demo.name)
+    done = [spec for spec in grid if run_status(spec) == "finished"]
+    for spec in done:
+        for f in _light_files(spec.run_dir):
+            target = dest / "runs" / f.relative_to(out)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(f, target)
+    return len(done)
+
+
+def restore(source: Path, out: Path) -> int:
+    """Copy the snapshot's demo files and finished runs into ``out`` where ``out`` has no such run; returns
+    the number of runs restored."""
+    runs = source / "runs"
+    restored = 0
+    for demo in (runs / "demos").glob("*.npz"):
+        if not (out / "demos" / demo.name).exists():
+            (out / "demos").mkdir(parents=True, exist_ok=True)
+            shutil.copy2(demo, out / "demos" / demo.name)
+    for info in runs.glob("*/*/run.json"):
+        run_dir = out / info.parent.relative_to(runs)
+        if (run_dir / "run.json").exists():
+            continue
+        shutil.copytree(info.parent, run_dir)
+        restored += 1
+    return restored
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--tiers", type=int, nargs="+", default=[1, 2, 3, 4])
+    p.add_argument("--out", default="runs/h2h_fair")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--list", action="store_true", help="print the runs in submission order and their state")
+    p.add_argument("--report-only", action="store_true")
+    p.add_argument(
+        "--snapshot",
+        default=str(Path(__file__).parent / "results" / "h2h_fair"),
+        help="folder of the committed snapshot: restored into --out first, written after the grid",
+    )
+    p.add_argument("--snapshot-only", action="store_true", help="only write the snapshot of --out")
+    own, rest = p.parse_known_args(argv)
+    if not OPEN_TASKS:
+        raise SystemExit("OPEN_TASKS is empty: run benchmarks/bc_ceiling.py and copy its 'chosen' tasks here")
+    from sb3_c2f.benchmark.cli import run_grid
+    from sb3_c2f.benchmark.report import write_reports
+    from sb3_c2f.benchmark.runner import run_status
+
+    args = runner_args(["--out", own.out, "--workers", str(own.workers), "--threads", str(own.threads), *rest])
+    out, dest = Path(own.out), Path(own.snapshot)
+    if not own.snapshot_only and dest.exists():
+        print(f"restored {restore(dest, out)} finished runs from {dest}", flush=True)
+    grid = specs(args, own.tiers)
+    if own.snapshot_only:
+        print(f"snapshot: {snapshot(out, dest, grid)} finished runs -> {dest}")
+        return 0
+    if own.report_only:
+        write_reports(out, grid, reps=args.bootstrap_reps)
+        print((out / "results.md").read_text())
+        return 0
+    if own.list:
+        tier_of = {(t, a, s): tier for tier, t, a, s in planned(own.tiers)}
+        for spec in grid:
+            tier = tier_of[(spec.task, spec.algo, spec.seed)]
+            print(f"tier {tier}  {spec.name:48s} {run_status(spec) or 'not started'}")
+        return 0
+    code = run_grid(grid, args, out)
+    print(f"snapshot: {snapshot(out, dest, grid)} finished runs -> {dest}")
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,72 @@
+"""benchmarks/h2h_fair.py: the fair head-to-head's tasks follow bc_ceiling's rule, and its runs come in tiers."""
+
+import json
+from collections import Counter
+from pathlib import Path
+
+from conftest import load_benchmark_script
+
+RESULTS = Path(__file__).resolve().parents[1] / "benchmarks" / "results"
+
+
+def test_open_tasks_are_what_the_rule_picks_from_the_committed_bc_ceiling():
+    import c2f_envs
+
+    h2h, bc = load_benchmark_script("h2h_fair"), load_benchmark_script("bc_ceiling")
+    data = json.loads((RESULTS / "bc_ceiling.json").read_text())
+    pairs = {(r["task"], r["seed"]) for r in data["runs"]}
+    assert pairs == {(t, s) for t in c2f_envs.list_tasks() for s in (0, 1)}  # every task, 2 seeds
+    summary = bc.summarise(data["runs"], 0.5, 6, 2)
+    assert h2h.OPEN_TASKS == (*summary["chosen"]["metaworld"], *summary["chosen"]["robosuite"])
+    assert all(summary["tasks"][t]["mean_success"] < 0.5 for t in h2h.OPEN_TASKS)
+    assert all(summary["tasks"][t]["mean_success"] >= 0.9 for t in h2h.EASY_TASKS)
+    assert set(h2h.ARSQ_TASKS) <= set(h2h.OPEN_TASKS) and len(h2h.ARSQ_TASKS) >= 3
+
+
+def test_the_grid_has_the_issues_seeds_and_submits_its_core_first(tmp_path, monkeypatch):
+    import sb3_c2f.benchmark.cli as cli
+
+    h2h = load_benchmark_script("h2h_fair")
+    monkeypatch.setattr(cli, "demo_file", lambda out, task, n: Path(out) / f"{task.replace('/', '-')}_{n}.npz")
+    args = h2h.runner_args(["--out", str(tmp_path)])
+    grid = h2h.specs(args, [1, 2, 3, 4])
+    n_tasks = len(h2h.tasks())
+    seeds = Counter(s.algo for s in grid)
+    assert {a: seeds[a] for a in ("cqn", "drqv2plus", "bc")} == dict.fromkeys(("cqn", "drqv2plus", "bc"), 3 * n_tasks)
+    assert {a: seeds[a] for a in ("td3bc", "rlpd", "cbc", "sac")} == dict.fromkeys(
+        ("td3bc", "rlpd", "cbc", "sac"), 2 * n_tasks
+    )
+    assert seeds["arsq"] == 2 * len(h2h.ARSQ_TASKS) and len(grid) == len(set(grid))
+    assert {(s.steps, s.eval_every, s.eval_episodes) for s in grid} == {(10_000, 1_000, 25)}
+    assert {Path(s.demos_path).name for s in grid} == {f"{t.replace('/', '-')}_10.npz" for t in h2h.tasks()}
+    # Tier 1 (seeds 0 and 1 of cqn, drqv2plus, bc) first, seed 0 of it before seed 1; ARSQ last.
+    core = 2 * 3 * n_tasks
+    assert {(s.algo, s.seed) for s in grid[:core]} == {(a, s) for a in ("cqn", "drqv2plus", "bc") for s in (0, 1)}
+    assert [s.seed for s in grid[:core]] == sorted(s.seed for s in grid[:core])
+    assert {s.algo for s in grid[-seeds["arsq"] :]} == {"arsq"}
+    assert [s.algo for s in h2h.specs(args, [3])] == ["cqn", "drqv2plus", "bc"] * n_tasks
+
+
+def test_snapshot_keeps_the_finished_runs_light_files_and_restore_brings_them_back(tmp_path, monkeypatch):
+    import sb3_c2f.benchmark.cli as cli
+    from sb3_c2f.benchmark.runner import run_status
+
+    h2h = load_benchmark_script("h2h_fair")
+    out, dest, fresh = tmp_path / "out", tmp_path / "snap", tmp_path / "fresh"
+    monkeypatch.setattr(cli, "demo_file", lambda o, task, n: Path(o) / "demos" / f"{task.replace('/', '-')}_{n}.npz")
+    finished, running = h2h.specs(h2h.runner_args(["--out", str(out)]), [1])[:2]
+    for spec, status in ((finished, "finished"), (running, "running")):
+        (spec.run_dir / "checkpoint").mkdir(parents=True)
+        (spec.run_dir / "run.json").write_text(json.dumps({"status": status}))
+        for name in ("evaluations.npz", "model.zip", "checkpoint/replay_buffer.pkl"):
+            (spec.run_dir / name).write_bytes(b"x")
+    (out / "demos").mkdir()
+    (out / "demos" / "task_10.npz").write_bytes(b"demo")
+    (out / "results.md").write_text("# table")
+    assert h2h.snapshot(out, dest, [finished, running]) == 1
+    kept = sorted(str(f.relative_to(dest)) for f in dest.rglob("*") if f.is_file())
+    run = f"runs/{finished.run_dir.relative_to(out)}"
+    assert kept == sorted(["results.md", "runs/demos/task_10.npz", f"{run}/evaluations.npz", f"{run}/run.json"])
+    assert h2h.restore(dest, fresh) == 1 and h2h.restore(dest, fresh) == 0  # nothing is overwritten
+    moved = h2h.specs(h2h.runner_args(["--out", str(fresh)]), [1])[0]
+    assert run_status(moved) == "finished" and (fresh / "demos" / "task_10.npz").read_bytes() == b"demo"
