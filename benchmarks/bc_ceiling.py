@@ -2,7 +2,8 @@
 
 For each registered Meta-World and robosuite task: the benchmark runner's 10 scripted demos (reset
 seeds 0, 1, ...; the same episodes every algorithm of the head-to-head gets), :class:`sb3_c2f.baselines.BC`
-(a 512 x 512 MLP, MSE on the actions, 3,000 Adam steps of 256 rows, no env interaction), then the
+(the head-to-head's ``bc``: its ``zoo_configs/bc.yml`` settings, a 256 x 256 MLP, MSE on the actions, 3,000
+Adam steps of 256 rows at learning rate 1e-3, no env interaction), then the
 runner's evaluation: the deterministic policy on the 25 held-out reset seeds
 (``sb3_c2f.benchmark.evaluation``). Two seeds per task. The head-to-head's tasks are chosen from
 this table: tasks where BC stays below 50% leave room for RL to show something.
@@ -177,9 +178,7 @@ def write(path: Path, data: dict[str, Any]) -> None:
     atomic_write(path.with_suffix(".md"), "md", lambda f: f.write(md))
 
 
-def main(argv: list[str] | None = None) -> None:
-    import c2f_envs
-
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--tasks", nargs="+", default=None, help="default: every c2f_envs.list_tasks()")
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
@@ -187,7 +186,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--updates", type=int, default=3000)
     parser.add_argument("--batch-size", type=int, default=256)
     parser.add_argument("--learning-rate", type=float, default=1e-3)
-    parser.add_argument("--net-arch", type=int, nargs="+", default=[512, 512])
+    parser.add_argument("--net-arch", type=int, nargs="+", default=[256, 256])
     parser.add_argument("--eval-episodes", type=int, default=25)
     parser.add_argument("--threshold", type=float, default=0.5, help="BC success below which a task is 'open'")
     parser.add_argument(
@@ -201,6 +200,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--out", default=str(RESULTS / "bc_ceiling.json"))
     parser.add_argument("--summary-only", action="store_true")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    import c2f_envs
+
+    parser = build_parser()
     args = parser.parse_args(argv)
     th.set_num_threads(args.threads)
     from sb3_c2f.common.precision import hardware_info

@@ -45,16 +45,16 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 #: ``choose_tasks`` on ``benchmarks/results/bc_ceiling.json`` (``tests/test_h2h_fair_script.py`` checks it).
 OPEN_TASKS: tuple[str, ...] = (
-    "C2F/MW-faucet-close-v3",
+    "C2F/MW-push-v3",
+    "C2F/MW-lever-pull-v3",
+    "C2F/MW-hammer-v3",
+    "C2F/MW-assembly-v3",
+    "C2F/MW-pick-out-of-hole-v3",
     "C2F/MW-shelf-place-v3",
-    "C2F/MW-peg-insert-side-v3",
-    "C2F/MW-coffee-pull-v3",
-    "C2F/MW-disassemble-v3",
-    "C2F/MW-button-press-v3",
     "C2F/RS-Lift-v0",
     "C2F/RS-Door-v0",
 )
-#: BC solves these already (bc_ceiling: 100% and 96%): a sanity row, where RL must not fall below BC.
+#: BC solves these already (bc_ceiling: 100% on both seeds of each): a sanity row, where RL must not fall below BC.
 EASY_TASKS = ("C2F/MW-drawer-open-v3", "C2F/MW-coffee-button-v3")
 #: ARSQ's tasks: the first three open Meta-World tasks.
 ARSQ_TASKS: tuple[str, ...] = OPEN_TASKS[:3]

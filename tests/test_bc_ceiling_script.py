@@ -60,3 +60,18 @@ def test_choose_tasks_takes_one_open_task_per_category_best_first():
     }
     everything = script.choose_tasks(tasks, 0.5, n_metaworld=9, n_robosuite=9)["metaworld"]
     assert everything == ["C2F/MW-dial-turn-v3", "C2F/MW-button-press-v3", "C2F/MW-pick-place-v3"]
+
+
+def test_the_ceiling_is_the_head_to_heads_bc():
+    """bc_ceiling's defaults are zoo_configs/bc.yml's: the tasks are chosen by the BC the grid runs."""
+    from sb3_c2f.benchmark.algos import _eval_policy_kwargs, load_hyperparams
+
+    script = load_benchmark_script("bc_ceiling")
+    defaults = vars(script.build_parser().parse_args([]))
+    conf = load_hyperparams("bc", "C2F/MW-button-press-v3")
+    assert defaults["net_arch"] == _eval_policy_kwargs(conf["policy_kwargs"])["net_arch"]
+    assert (defaults["updates"], defaults["batch_size"], defaults["learning_rate"]) == (
+        conf["offline_updates"],
+        conf["batch_size"],
+        conf["learning_rate"],
+    )
