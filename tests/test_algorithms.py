@@ -269,3 +269,30 @@ def test_shared_arguments_are_declared_once(algo):
     assert model.tau == 0.3 and not model.relabel_successes
     with pytest.raises(TypeError):
         algo("MlpPolicy", "C2F/FineReach-v0", 1e-4, 3)  # algorithm arguments are keyword-only
+
+
+def test_every_setting_has_one_default():
+    """A setting forwarded from an algorithm to its base or its policy has its default in one place only:
+    the bases and the policies take forwarded settings as required keywords (issue 23)."""
+    import inspect
+
+    from sb3_c2f.arsq.policies import ARSQPolicy
+    from sb3_c2f.common.off_policy import C2FOffPolicyAlgorithm
+    from sb3_c2f.common.policies import C2FPolicy
+    from sb3_c2f.cqn.policies import CQNPolicy
+
+    generic = {"self", "policy", "env", "policy_kwargs", "kwargs"}
+
+    def params(cls: type) -> dict[str, inspect.Parameter]:
+        return {k: v for k, v in inspect.signature(cls.__init__).parameters.items() if k not in generic}
+
+    def defaulted(cls: type) -> set[str]:
+        return {k for k, v in params(cls).items() if v.default is not inspect.Parameter.empty}
+
+    for algo, policy in ((CQN, CQNPolicy), (ARSQ, ARSQPolicy)):
+        for owner, forwarded_to in ((algo, C2FOffPolicyAlgorithm), (algo, policy), (policy, C2FPolicy)):
+            twice = set(params(owner)) & defaulted(forwarded_to)
+            assert not twice, f"{sorted(twice)} have defaults in both {owner.__name__} and {forwarded_to.__name__}"
+    # The buffer keeps SB3's 1-step default for the SB3 algorithms; CQN and ARSQ always pass theirs.
+    assert CQN("MlpPolicy", toy.FineReachEnv(), **TINY).replay_buffer.n_steps == 3
+    assert ARSQ("MlpPolicy", toy.FineReachEnv(), **TINY).replay_buffer.n_steps == 1

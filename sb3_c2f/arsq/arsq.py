@@ -59,6 +59,7 @@ class ARSQ(C2FOffPolicyAlgorithm):
         ``"bc-v"`` (eq. 22: ``max(logsumexp_{bins != demo} A - A(demo), C_m)``) or ``"none"``
     :param act_with: ``"target"`` (paper, RLBench) or ``"online"`` (D4RL) advantage networks for acting
     :param dims_outer: condition dimensions outer and levels inner (the paper's "Swap" ablation)
+    :param n_steps: n-step return length (1, the authors' released configs)
     :param mixed_precision: run the update's matrix products under bf16 autocast (``"auto"``: only
         where bf16 is native, see :mod:`sb3_c2f.common.precision`); the head outputs are cast to fp32
         before the ``alpha``-normalisation and the losses, acting stays fp32. bf16 keeps about three
@@ -121,6 +122,7 @@ class ARSQ(C2FOffPolicyAlgorithm):
         bc_loss: str = "margin",
         act_with: str = "target",
         dims_outer: bool = False,
+        n_steps: int = 1,
         policy_kwargs: dict[str, Any] | None = None,
         **kwargs: Any,
     ) -> None:
@@ -135,7 +137,14 @@ class ARSQ(C2FOffPolicyAlgorithm):
             **(policy_kwargs or {}),
         }
         super().__init__(
-            policy, env, learning_rate, bc_margin=bc_margin, bc_loss=bc_loss, policy_kwargs=policy_kwargs, **kwargs
+            policy,
+            env,
+            learning_rate,
+            n_steps=n_steps,
+            bc_margin=bc_margin,
+            bc_loss=bc_loss,
+            policy_kwargs=policy_kwargs,
+            **kwargs,
         )
 
     @classmethod

@@ -147,8 +147,12 @@ def _read_data_entry(file: Any, name: str) -> dict[str, Any]:
 class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
     """Off-policy algorithm with coarse-to-fine actions and a demo-augmented replay buffer.
 
-    The arguments shared by CQN and ARSQ are declared here once; each algorithm declares its own
-    (and the defaults that differ, e.g. ``bc_margin``) and passes the rest on.
+    The arguments shared by CQN and ARSQ are declared here once, with their one default. A setting whose
+    default differs between the algorithms (``learning_rate``, ``n_steps``, ``bc_margin``, ``bc_loss``) is a
+    required keyword here and has its default where the algorithm declares it; the same holds for the
+    policies (:class:`~sb3_c2f.common.policies.C2FPolicy` takes every setting its subclasses forward as a
+    required keyword, and the algorithms' defaults are the only ones of the settings they forward).
+    ``tests/test_algorithms.py`` checks that no setting has two defaults.
 
     :param policy: ``"MlpPolicy"``, ``"CnnPolicy"``, ``"MultiInputPolicy"`` or a policy class
     :param env: env or env id
@@ -201,7 +205,11 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         self,
         policy: str | type[C2FPolicy],
         env: GymEnv | str | None,
-        learning_rate: float | Schedule = 5e-5,
+        learning_rate: float | Schedule,
+        *,
+        n_steps: int,
+        bc_margin: float,
+        bc_loss: str,
         buffer_size: int = 1_000_000,
         learning_starts: int = 100,
         batch_size: int = 256,
@@ -213,13 +221,10 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         demonstrations: DemoSource | None = None,
         demo_batch_size: int = 256,
         demo_buffer_size: int | None = None,
-        n_steps: int = 1,
         relabel_successes: bool = True,
         sampling: str = "episode",
         rl_coef: float = 0.1,
         bc_coef: float = 1.0,
-        bc_margin: float = 0.01,
-        bc_loss: str = "margin",
         loss_normalization: str = "authors",
         augment_images: bool = True,
         max_grad_norm: float | None = None,
