@@ -20,6 +20,9 @@ from gymnasium import spaces
 
 CONTROL_MODES = ("joint_delta", "ee_delta")
 OBS_MODES = ("state", "pixels", "pixels+state")
+#: ``"sparse"``: 1 on the step of success, which ends the episode; ``"dense"``: the simulator's own shaped
+#: reward (Meta-World's, robosuite's ``reward_shaping=True``) on every step, episodes ended by the time limit.
+REWARD_MODES = ("sparse", "dense")
 #: Cameras of the Meta-World scene.
 CAMERAS = ("corner", "corner2", "corner3", "corner4", "topview", "behindGripper", "gripperPOV")
 #: Cameras whose images MuJoCo renders upside down in Meta-World's scene: flipped back to upright.
@@ -143,8 +146,11 @@ def fault_step(env: Any, fault: str) -> tuple[Any, float, bool, bool, dict[str, 
 class MetaWorldC2FEnv(gym.Env):
     """One Meta-World v3 task with a sparse reward, joint-delta or hand-delta control and pixel observations.
 
-    Reward is ``1.0`` on the step the task succeeds (Meta-World's ``info["success"]``), which terminates
-    the episode, and ``0.0`` otherwise; ``info["is_success"]`` is set on every step and on reset. Object
+    Reward (``reward="sparse"``, the default) is ``1.0`` on the step the task succeeds (Meta-World's
+    ``info["success"]``), which terminates the episode, and ``0.0`` otherwise. ``reward="dense"`` gives
+    Meta-World's own shaped reward of the task (0 to 10 per step) and never terminates: the time limit ends
+    the episode, as in Meta-World, so that reaching the goal early does not cut the return short.
+    ``info["is_success"]`` is set on every step and on reset in both modes. Object
     and goal positions are drawn at every reset from the task's own random ranges with the env's
     ``np_random``, so ``reset(seed=s)`` reproduces an episode start exactly. The goal position is part of
     the state observation (Meta-World's "goal observable" setting). Time limits come from the
@@ -162,6 +168,7 @@ class MetaWorldC2FEnv(gym.Env):
     :param cameras: camera names for pixel observations (default ``("corner",)``), from :data:`CAMERAS`.
     :param image_size: height and width of each image in pixels (default 84).
     :param render_mode: ``None`` or ``"rgb_array"`` (``render()`` returns the first camera's image).
+    :param reward: ``"sparse"`` (default) or ``"dense"`` (see above; :data:`REWARD_MODES`).
     :param max_joint_delta: largest joint-target change per step, in rad, for an action of magnitude 1.
     :param kp: proportional gain of the joint PD controller (the damping gain is set per joint for
         critical damping from the joint-space inertia).
@@ -193,10 +200,12 @@ class MetaWorldC2FEnv(gym.Env):
         max_tracking_error: float = 0.25,
         feedforward: bool = True,
         joint_limit_margin: float = 0.1,
+        reward: str = "sparse",
     ) -> None:
         super().__init__()
         _valid_choice("control", control, CONTROL_MODES)
         _valid_choice("obs", obs, OBS_MODES)
+        _valid_choice("reward", reward, REWARD_MODES)
         _valid_choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
         cameras = (cameras,) if isinstance(cameras, str) else tuple(cameras)
         if not cameras:
@@ -225,6 +234,7 @@ class MetaWorldC2FEnv(gym.Env):
         self.max_tracking_error = float(max_tracking_error)
         self.feedforward = bool(feedforward)
         self.joint_limit_margin = float(joint_limit_margin)
+        self.reward_mode = reward
         #: The constructor arguments, for making copies of this env (e.g. for demo planning).
         self.init_kwargs: dict[str, Any] = {
             "task": task,
@@ -238,6 +248,7 @@ class MetaWorldC2FEnv(gym.Env):
             "max_tracking_error": self.max_tracking_error,
             "feedforward": self.feedforward,
             "joint_limit_margin": self.joint_limit_margin,
+            "reward": reward,
         }
 
         mw = ALL_V3_ENVIRONMENTS[task]()
@@ -392,7 +403,7 @@ class MetaWorldC2FEnv(gym.Env):
     def step(
         self, action: np.ndarray
     ) -> tuple[np.ndarray | dict[str, np.ndarray], SupportsFloat, bool, bool, dict[str, Any]]:
-        """Apply one action (5 physics substeps of 2.5 ms) and return the sparse reward."""
+        """Apply one action (5 physics substeps of 2.5 ms) and return the reward (``reward`` mode)."""
         action = np.asarray(action, dtype=np.float64)
         if action.shape != self.action_space.shape:
             raise ValueError(f"Expected an action of shape {self.action_space.shape}, got {action.shape}")
@@ -401,7 +412,7 @@ class MetaWorldC2FEnv(gym.Env):
         action = np.clip(action, -1.0, 1.0)
         try:
             if self.control == "ee_delta":
-                mw_obs, _, _, _, mw_info = self._mw.step(action)
+                mw_obs, shaped, _, _, mw_info = self._mw.step(action)
             else:
                 self._joint_step(action)
                 mw = self._mw
@@ -417,11 +428,13 @@ class MetaWorldC2FEnv(gym.Env):
             return fault_step(self, fault)
         self._mw_obs = np.asarray(mw_obs, dtype=np.float64)
         if self.control == "joint_delta":
-            # Meta-World's success tests depend on object poses only; the action is passed for its
-            # shaped-reward terms (unused here) in its own 4-d layout.
-            _, mw_info = self._mw.evaluate_state(self._mw_obs, np.array([0.0, 0.0, 0.0, action[-1]]))
+            # Meta-World's success tests depend on object poses only; the action enters its shaped reward
+            # (the dense mode) in its own 4-d layout, of which only the gripper effort exists here.
+            shaped, mw_info = self._mw.evaluate_state(self._mw_obs, np.array([0.0, 0.0, 0.0, action[-1]]))
         success = bool(mw_info["success"])
         self._last_obs = self._get_obs()
+        if self.reward_mode == "dense":
+            return self._last_obs, float(shaped), False, False, {"is_success": success}
         return self._last_obs, float(success), success, False, {"is_success": success}
 
     def _joint_step(self, action: np.ndarray) -> None:

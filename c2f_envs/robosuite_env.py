@@ -22,6 +22,7 @@ from c2f_envs.metaworld_env import (
     CONTROL_MODES,
     OBS_MODES,
     PROPRIO_KEY,
+    REWARD_MODES,
     SimFaultDetector,
     _import_mujoco,
     _valid_choice,
@@ -148,10 +149,12 @@ def _controller_config(robosuite: Any, control: str) -> dict[str, Any]:
 
 
 class RobosuiteC2FEnv(gym.Env):
-    """One robosuite task with the Panda arm, a sparse reward, joint-delta or OSC control and pixels.
+    """One robosuite task with the Panda arm, a sparse (or dense) reward, joint-delta or OSC control and pixels.
 
-    Reward is ``1.0`` on the step the task succeeds (robosuite's ``_check_success``), which terminates
-    the episode, and ``0.0`` otherwise; ``info["is_success"]`` is set on every step and on reset. Object
+    Reward (``reward="sparse"``, the default) is ``1.0`` on the step the task succeeds (robosuite's
+    ``_check_success``), which terminates the episode, and ``0.0`` otherwise. ``reward="dense"`` gives
+    robosuite's staged shaped reward (``reward_shaping=True``, at most 1 per step) and never terminates:
+    the time limit ends the episode. ``info["is_success"]`` is set on every step and on reset in both modes. Object
     placements and the arm's initial joint noise are drawn at every reset by robosuite's samplers from a
     generator seeded by this env's ``np_random``, so ``reset(seed=s)`` reproduces an episode start
     exactly. Resets are soft (robosuite's ``hard_reset=False``: 2-5 ms instead of a 1-3 s model rebuild).
@@ -181,6 +184,7 @@ class RobosuiteC2FEnv(gym.Env):
     :param joint_limit_margin: how far (rad) a target may lie beyond a joint's range.
     :param render_mesh_cell: grid cell (m) for coarsening the visual meshes before the first render (see
         :func:`simplify_meshes`); ``0`` renders the original meshes (2-3x slower on a CPU).
+    :param reward: ``"sparse"`` (default) or ``"dense"`` (see above).
 
     A step whose simulation goes unstable (see :class:`c2f_envs.metaworld_env.SimFaultDetector`; a
     ``mujoco.FatalError`` too) returns the previous observation, reward 0, ``truncated=True`` and
@@ -205,11 +209,14 @@ class RobosuiteC2FEnv(gym.Env):
         feedforward: bool = True,
         joint_limit_margin: float = 0.0,
         render_mesh_cell: float = 0.008,
+        reward: str = "sparse",
     ) -> None:
         super().__init__()
         _valid_choice("task", task, RS_TASK_NAMES)
         _valid_choice("control", control, CONTROL_MODES)
         _valid_choice("obs", obs, OBS_MODES)
+        _valid_choice("reward", reward, REWARD_MODES)
+        self.reward_mode = reward
         _valid_choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
         cameras = (cameras,) if isinstance(cameras, str) else tuple(cameras)
         if not cameras:
@@ -254,6 +261,7 @@ class RobosuiteC2FEnv(gym.Env):
             "feedforward": self.feedforward,
             "joint_limit_margin": self.joint_limit_margin,
             "render_mesh_cell": self.render_mesh_cell,
+            "reward": reward,
         }
 
         self._rs = robosuite.make(
@@ -264,7 +272,7 @@ class RobosuiteC2FEnv(gym.Env):
             has_offscreen_renderer=False,
             use_camera_obs=False,
             use_object_obs=True,
-            reward_shaping=False,
+            reward_shaping=reward == "dense",
             hard_reset=False,
             # Time limits belong to the TimeLimit wrapper of the registration.
             ignore_done=True,
@@ -473,7 +481,7 @@ class RobosuiteC2FEnv(gym.Env):
     def step(
         self, action: np.ndarray
     ) -> tuple[np.ndarray | dict[str, np.ndarray], SupportsFloat, bool, bool, dict[str, Any]]:
-        """Apply one action (20 Hz: 25 physics steps of 2 ms) and return the sparse reward."""
+        """Apply one action (20 Hz: 25 physics steps of 2 ms) and return the reward (``reward`` mode)."""
         action = np.asarray(action, dtype=np.float64)
         if action.shape != self.action_space.shape:
             raise ValueError(f"Expected an action of shape {self.action_space.shape}, got {action.shape}")
@@ -492,6 +500,9 @@ class RobosuiteC2FEnv(gym.Env):
             return fault_step(self, fault)
         success = bool(self._rs._check_success())
         self._last_obs = self._get_obs()
+        if self.reward_mode == "dense":
+            # robosuite's staged, shaped reward of the task (reward_shaping=True, scaled to at most 1 per step).
+            return self._last_obs, float(self._rs.reward(action)), False, False, {"is_success": success}
         return self._last_obs, float(success), success, False, {"is_success": success}
 
     def _joint_step(self, action: np.ndarray) -> None:

@@ -200,3 +200,11 @@ def test_cli_writes_a_loadable_dataset(tmp_path: Path, minari_dir: Path, capsys:
     with pytest.raises(SystemExit):
         datasets_main([*args, "--id", "c2f/toy/mixed-v1"])  # exists: refused without --overwrite
     assert "--overwrite" in capsys.readouterr().err
+
+
+def test_dataset_ids_name_the_options_that_differ_from_the_default() -> None:
+    ids = c2f_envs.datasets.default_dataset_id
+    assert ids("C2F/MW-drawer-open-v3", "noisy") == "c2f/mw-drawer-open/noisy-v0"
+    assert ids("C2F/MW-drawer-open-v3", "noisy", reward="sparse", obs="state") == "c2f/mw-drawer-open/noisy-v0"
+    assert ids("C2F/MW-drawer-open-v3", "noisy", reward="dense") == "c2f/mw-drawer-open-dense/noisy-v0"
+    assert ids("C2F/RS-Lift-v0", "mixed", control="ee_delta", reward="dense") == "c2f/rs-lift-ee_delta-dense/mixed-v0"

@@ -223,12 +223,14 @@ def dataset_episodes(env_id: str, quality: str, n_episodes: int, seed: int = 0, 
 
 
 def default_dataset_id(env_id: str, quality: str, **make_kwargs: Any) -> str:
-    """``c2f/<task>/<quality>-v0``, e.g. ``c2f/mw-drawer-open/noisy-v0``; a ``control`` or ``obs`` other than
-    the default (``joint_delta``, ``state``) joins the task name: ``c2f/mw-drawer-open-ee_delta/noisy-v0``."""
+    """``c2f/<task>/<quality>-v0``, e.g. ``c2f/mw-drawer-open/noisy-v0``; a ``control``, ``obs`` or ``reward``
+    other than the default (``joint_delta``, ``state``, ``sparse``) joins the task name:
+    ``c2f/mw-drawer-open-ee_delta/noisy-v0``, ``c2f/mw-drawer-open-dense/noisy-v0`` (the env spec stored in
+    the dataset holds the options too)."""
     task = env_id.split("/")[-1].rsplit("-v", 1)[0].lower()
     extra = [
         str(make_kwargs[key]).replace("+", "-")
-        for key, default in (("control", "joint_delta"), ("obs", "state"))
+        for key, default in (("control", "joint_delta"), ("obs", "state"), ("reward", "sparse"))
         if make_kwargs.get(key, default) != default
     ]
     return f"c2f/{'-'.join([task, *extra])}/{quality}-v0"

@@ -53,7 +53,8 @@ def _planning_env(base: Any, control: str) -> Any:
     """A state-only, unwrapped copy of ``base`` (same task and controller settings) for cheap trial runs."""
     from c2f_envs.metaworld_env import MetaWorldC2FEnv
 
-    kwargs = {**base.init_kwargs, "control": control, "obs": "state", "render_mode": None}
+    # Planning copies run the sparse task: their termination on success is the planners' success signal.
+    kwargs = {**base.init_kwargs, "control": control, "obs": "state", "render_mode": None, "reward": "sparse"}
     return MetaWorldC2FEnv(**kwargs)
 
 
@@ -191,12 +192,15 @@ class ScriptedPlanner:
 def record_episode(env: gym.Env, seed: int, actions: np.ndarray) -> Episode:
     """Play ``actions`` in ``env`` from ``reset(seed=seed)`` and record the episode in the Minari layout.
 
-    Playback stops early if the episode terminates or is truncated.
+    Playback stops early if the episode terminates or is truncated, or at the first success: a
+    demonstration ends where the task is solved. With ``reward="dense"`` the env does not terminate there,
+    so that last step is recorded as a truncation (the return continues past it; nothing is terminal).
     """
     obs, _ = env.reset(seed=seed)
     rec = EpisodeRecorder(obs, seed)
     for action in actions:
         obs, reward, terminated, truncated, info = env.step(action)
+        truncated = truncated or (bool(info.get("is_success", False)) and not terminated)
         rec.add(obs, action, float(reward), terminated, truncated, info)
         if terminated or truncated:
             break

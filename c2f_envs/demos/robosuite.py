@@ -472,7 +472,8 @@ class RobosuitePlanner:
             raise ValueError(f"No scripted expert for {base.task}; experts exist for {', '.join(EXPERTS)}")
         self.limit = limit
         self.expert = EXPERTS[base.task]
-        self.env = RobosuiteC2FEnv(**{**base.init_kwargs, "obs": "state", "render_mode": None})
+        # The planning copy runs the sparse task: its termination on success is the planner's success signal.
+        self.env = RobosuiteC2FEnv(**{**base.init_kwargs, "obs": "state", "render_mode": None, "reward": "sparse"})
         self.arm = Arm(self.env)
 
     def _run(self, seed: int, perturb: Perturbation | None) -> tuple[np.ndarray, bool]:

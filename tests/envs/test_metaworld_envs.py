@@ -210,3 +210,31 @@ def test_missing_offscreen_renderer_gives_a_clear_error(monkeypatch: pytest.Monk
     monkeypatch.setattr(mujoco, "Renderer", no_gl)
     with pytest.raises(RuntimeError, match=r"MUJOCO_GL=egl.*libosmesa6"):
         gym.make("C2F/MW-reach-v3", obs="pixels")
+
+
+def test_dense_reward_is_meta_worlds_shaped_reward_with_the_sparse_tasks_success() -> None:
+    from c2f_envs.demos import generate_demos
+
+    (sparse,) = generate_demos("C2F/MW-drawer-close-v3", 1, seed=0)
+    env = gym.make("C2F/MW-drawer-close-v3", reward="dense")
+    env.reset(seed=sparse["seed"])
+    mw = env.unwrapped._mw
+    rewards, successes = [], []
+    for action in sparse["actions"]:
+        obs, reward, terminated, truncated, info = env.step(action)
+        # Meta-World's own reward function on the same state (its 4-d action: only the gripper effort exists).
+        expected, _ = mw.evaluate_state(obs[8:], np.array([0.0, 0.0, 0.0, action[-1]]))
+        assert reward == pytest.approx(expected) and not terminated and not truncated
+        rewards.append(reward)
+        successes.append(info["is_success"])
+    # The same success signal on the same seed; the task's shaped reward reaches its maximum, 10, there.
+    np.testing.assert_array_equal(successes, sparse["infos"]["is_success"])
+    assert successes[-1] and rewards[-1] == pytest.approx(10.0) and 0.0 < min(rewards) < 10.0
+    env.close()
+    # Demos of the dense task end at success, recorded as a truncation (nothing is terminal).
+    (dense,) = generate_demos("C2F/MW-drawer-close-v3", 1, seed=0, reward="dense")
+    np.testing.assert_array_equal(dense["actions"], sparse["actions"])
+    np.testing.assert_allclose(dense["rewards"], rewards, rtol=1e-6)
+    assert not dense["terminations"].any() and dense["truncations"][-1] and not dense["truncations"][:-1].any()
+    with pytest.raises(ValueError, match="reward"):
+        gym.make("C2F/MW-drawer-close-v3", reward="shaped")

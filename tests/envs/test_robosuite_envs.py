@@ -305,3 +305,20 @@ def test_pixel_demos_record_images() -> None:
     _replay(env, ep)
     env.close()
     assert ep["observations"]["agentview"].std() > 5
+
+
+def test_dense_reward_is_robosuites_shaped_reward_with_the_sparse_tasks_success() -> None:
+    (sparse,) = generate_demos("C2F/RS-Lift-v0", 1, seed=0)
+    env = gym.make("C2F/RS-Lift-v0", reward="dense")
+    env.reset(seed=sparse["seed"])
+    rewards, successes = [], []
+    for action in sparse["actions"]:
+        _, reward, terminated, truncated, info = env.step(action)
+        assert not terminated and not truncated
+        rewards.append(reward)
+        successes.append(info["is_success"])
+    np.testing.assert_array_equal(successes, sparse["infos"]["is_success"])
+    # robosuite's staged Lift reward: reaching and grasping below 1, 1 once the cube is lifted (success).
+    assert env.unwrapped._rs.reward_shaping and successes[-1] and rewards[-1] == pytest.approx(1.0)
+    assert 0.0 < rewards[0] < rewards[-2] < 1.0
+    env.close()
