@@ -296,3 +296,19 @@ def test_every_setting_has_one_default():
     # The buffer keeps SB3's 1-step default for the SB3 algorithms; CQN and ARSQ always pass theirs.
     assert CQN("MlpPolicy", toy.FineReachEnv(), **TINY).replay_buffer.n_steps == 3
     assert ARSQ("MlpPolicy", toy.FineReachEnv(), **TINY).replay_buffer.n_steps == 1
+
+
+@pytest.mark.parametrize("algo", [CQN, ARSQ])
+def test_bc_data_all_puts_failed_episodes_into_the_demo_store(algo):
+    good, bad = toy.fine_reach_demos(2)
+    n_bad = len(bad["actions"])
+    bad = {**bad, "terminations": np.zeros(n_bad, bool), "truncations": np.eye(n_bad, dtype=bool)[-1],
+           "infos": {"is_success": np.zeros(n_bad, bool)}}  # fmt: skip
+    rows = {
+        mode: algo("MlpPolicy", toy.FineReachEnv(), demonstrations=[good, bad], bc_data=mode, **TINY).replay_buffer
+        for mode in ("successes", "all")
+    }
+    assert rows["successes"].n_demo_rows == len(good["actions"])
+    assert rows["all"].n_demo_rows == len(good["actions"]) + n_bad
+    with pytest.raises(ValueError, match="bc_data must be one of"):
+        algo("MlpPolicy", toy.FineReachEnv(), bc_data=True, **TINY)

@@ -416,3 +416,22 @@ def test_run_spec_paths_follow_the_zoo_layout(tmp_path):
     spec = RunSpec("C2F/MW-drawer-open-v3", "cqn", 0, 100, 50, 25, 50, "demos.npz", str(tmp_path))
     assert spec.run_dir == tmp_path / "cqn" / "C2F-MW-drawer-open-v3_1"
     assert th.get_num_threads() == 1  # conftest: tests run single-threaded
+
+
+def test_bc_data_all_gives_every_algorithm_the_failed_episodes_too(tiny_conf):
+    good, bad = c2f_envs.toy.fine_reach_demos(2)
+    n_bad = len(bad["actions"])
+    bad = {**bad, "terminations": np.zeros(n_bad, bool), "truncations": np.eye(n_bad, dtype=bool)[-1],
+           "infos": {"is_success": np.zeros(n_bad, bool)}}  # fmt: skip
+    rows = {"successes": len(good["actions"]), "all": len(good["actions"]) + n_bad}
+    for algo in ("cqn", "sac", "drqv2plus", "bc"):
+        for bc_data, expected in rows.items():
+            hyperparams, factory, demos = algos.prepare(algo, TASK, [good, bad], tiny_conf)
+            model = algos.build_model(algo, factory(), hyperparams, demos, 0, 100, bc_data=bc_data)
+            n = model.n_demo_rows if algo == "bc" else model.replay_buffer.n_demo_rows
+            assert n == expected, (algo, bc_data)
+    # Set, it is a setting of the run folder; unset, old run folders stay compatible.
+    spec = RunSpec(TASK, "cqn", 0, 100, 50, 3, 50, "d.npz", "out")
+    assert "bc_data" not in spec.settings()
+    assert RunSpec(TASK, "cqn", 0, 100, 50, 3, 50, "d.npz", "out", bc_data="all").settings()["bc_data"] == "all"
+    assert "--bc-data" in cli.parser().format_help()

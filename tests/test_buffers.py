@@ -172,6 +172,27 @@ def test_demo_flags_on_every_stored_row():
     assert 0 < is_demo[:256].sum() < 256
 
 
+def test_as_demos_all_makes_every_episode_bc_data_and_successes_keeps_todays_rows():
+    def stored(as_demos):
+        buf = make_buffer(demo_batch_size=8)
+        n = buf.add_episodes([episode(3, start=100.0), episode(2, start=300.0, success=False)], as_demos=as_demos)
+        online = buf.online.observations[: buf.size()].ravel().tolist()
+        flags = buf.online.is_demo[: buf.size()].tolist()
+        demo_rows = buf.demos.observations[: buf.n_demo_rows].ravel().tolist()
+        return n, flags, demo_rows, online
+
+    # "successes" (the default, and True): the failed episode is online data only.
+    assert (
+        stored("successes") == stored(True) == (1, [True] * 3 + [False] * 2, [100, 101, 102], [100, 101, 102, 300, 301])
+    )
+    # "all" (the authors' D4RL code): every row of every episode, flagged, also in the demo store.
+    n, flags, demo_rows, online = stored("all")
+    assert (n, flags, demo_rows, online) == (2, [True] * 5, [100, 101, 102, 300, 301], [100, 101, 102, 300, 301])
+    assert stored(False)[:3] == (0, [False] * 5, [])
+    with pytest.raises(ValueError, match="as_demos must be one of"):
+        make_buffer().add_episodes([episode(2)], as_demos="failures")
+
+
 # --- sampling (issue 8, item 7) --------------------------------------------------------------------------
 @pytest.mark.parametrize(("sampling", "short_share"), [("episode", 0.5), ("transition", 0.2)])
 def test_episode_and_transition_sampling(sampling, short_share):
@@ -194,7 +215,16 @@ def test_episode_weights_in_progress_and_overwritten():
     # B, in progress, counts as a 4-step episode (mass 1).
     obs = buf.online.observations.ravel()
     assert dict(zip(obs.tolist(), buf.online.ep_len.tolist(), strict=True)) == {
-        100: 0, 101: 0, 2: 8, 3: 8, 4: 8, 5: 8, 6: 8, 7: 8, 102: 0, 103: 0  # 0: in progress
+        100: 0,
+        101: 0,
+        2: 8,
+        3: 8,
+        4: 8,
+        5: 8,
+        6: 8,
+        7: 8,
+        102: 0,
+        103: 0,  # 0: in progress
     }
     np.testing.assert_allclose(buf.online.weights.total, 0.75)
     np.random.seed(1)
@@ -354,9 +384,7 @@ class CounterEnv(gym.Env):
 
 def counter_venv(k: int, dict_obs: bool, n_envs: int = 2):
     lengths = [(3, 1, 5, 2, 7), (4, 6, 1, 2)]
-    venv = DummyVecEnv(
-        [lambda i=i: FrameStack(CounterEnv(i, lengths[i % 2], dict_obs), k) for i in range(n_envs)]
-    )
+    venv = DummyVecEnv([lambda i=i: FrameStack(CounterEnv(i, lengths[i % 2], dict_obs), k) for i in range(n_envs)])
     return VecTransposeImage(venv) if dict_obs else venv
 
 

@@ -24,7 +24,15 @@ from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.utils import obs_as_tensor
 from torch.nn import functional as F
 
-from sb3_c2f.common.demos import DemoSource, Episode, check_actions, match_observations, resolve_demonstrations
+from sb3_c2f.common.buffers import DEMO_MODES
+from sb3_c2f.common.demos import (
+    DemoSource,
+    Episode,
+    check_actions,
+    is_successful,
+    match_observations,
+    resolve_demonstrations,
+)
 
 SelfBC = TypeVar("SelfBC", bound="BC")
 
@@ -44,8 +52,9 @@ class BC(TD3):
 
     :param policy: ``"MlpPolicy"``, ``"CnnPolicy"`` or ``"MultiInputPolicy"`` (SB3's TD3 policies)
     :param env: env or env id
-    :param demonstrations: episodes (a list, an ``.npz`` file or ``minari:<id>``), actions in env
-        units; every transition is BC data, successful or not (filter them first if you want)
+    :param demonstrations: episodes (a list, an ``.npz`` file or ``minari:<id>``), actions in env units
+    :param bc_data: which episodes are BC data: ``"all"`` (default: every transition, successful or not)
+        or ``"successes"`` (the successful episodes only, what CQN's demo store keeps by default)
     :param learning_rate: Adam learning rate of the actor
     :param batch_size: demo rows per update
     :param offline_updates: updates of :meth:`pretrain` when called without a count; the benchmark runner
@@ -64,8 +73,11 @@ class BC(TD3):
         offline_updates: int = 3000,
         policy_kwargs: dict[str, Any] | None = None,
         buffer_size: int = 1,
+        bc_data: str = "all",
         **kwargs: Any,
     ) -> None:
+        if bc_data not in DEMO_MODES:
+            raise ValueError(f"bc_data must be one of {DEMO_MODES}, got {bc_data!r}")
         super().__init__(
             policy,
             env,
@@ -77,6 +89,7 @@ class BC(TD3):
             **kwargs,
         )
         self.offline_updates = offline_updates
+        self.bc_data = bc_data
         self._demo_obs: Any = None
         self._demo_actions: np.ndarray | None = None
         self.n_bc_updates = 0
@@ -88,6 +101,10 @@ class BC(TD3):
         scaled to ``[-1, 1]``); returns the number of transitions added."""
         if not episodes:
             raise ValueError("add_demonstrations() got no episodes")
+        if self.bc_data == "successes":
+            episodes = [ep for ep in episodes if is_successful(ep)]
+            if not episodes:
+                raise ValueError("add_demonstrations() got no successful episodes (bc_data='successes')")
         assert isinstance(self.action_space, spaces.Box)
         obs_parts, action_parts = [], []
         for i, ep in enumerate(episodes):

@@ -302,8 +302,9 @@ def demo_rows(demos: Sequence[Episode]) -> int:
     return int(sum(episode_length(ep) for ep in demos))
 
 
-def fill_demo_store(model: OffPolicyAlgorithm, demos: Sequence[Episode]) -> int:
-    """Put ``demos`` (env action units) into a baseline's :class:`DemoReplayBuffer`, as CQN does for itself.
+def fill_demo_store(model: OffPolicyAlgorithm, demos: Sequence[Episode], bc_data: str = "successes") -> int:
+    """Put ``demos`` (env action units) into a baseline's :class:`DemoReplayBuffer`, as CQN does for itself
+    (``bc_data``: which episodes are BC data, see :meth:`DemoReplayBuffer.add_episodes`).
 
     :return: the number of episodes in the demo store
     """
@@ -324,7 +325,7 @@ def fill_demo_store(model: OffPolicyAlgorithm, demos: Sequence[Episode]) -> int:
                 },
             )
         )
-    return buffer.add_episodes(prepared, as_demos=True)
+    return buffer.add_episodes(prepared, as_demos=bc_data)
 
 
 def build_model(
@@ -335,18 +336,25 @@ def build_model(
     seed: int,
     budget: int,
     device: str = "auto",
+    bc_data: str | None = None,
 ) -> OffPolicyAlgorithm:
-    """A fresh model of ``algo`` on ``env`` with ``demos`` in its demo store (env action units)."""
+    """A fresh model of ``algo`` on ``env`` with ``demos`` in its demo store (env action units).
+
+    :param bc_data: which episodes are BC data for every algorithm (``"successes"`` or ``"all"``); ``None``:
+        each algorithm's default (successes for the RL methods, every episode for ``bc``)
+    """
     info = ALGOS[algo]
     cls = info.load()
     kwargs = model_kwargs(algo, hyperparams, env.action_space, env.observation_space, budget + demo_rows(demos))
     policy = hyperparams.get("policy", "MlpPolicy")
     if info.takes_demos:
+        if bc_data is not None:
+            kwargs["bc_data"] = bc_data
         model = cls(policy, env, demonstrations=demos, seed=seed, device=device, verbose=0, **kwargs)
     else:
         model = cls(policy, env, seed=seed, device=device, verbose=0, **kwargs)
-        n = fill_demo_store(model, demos)
-        if n != len(demos):
+        n = fill_demo_store(model, demos, bc_data or "successes")
+        if n != len(demos) and bc_data != "all":
             warnings.warn(f"Only {n} of {len(demos)} demos are successful episodes; the others are online data only")
     return model
 

@@ -72,6 +72,13 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--pretrain", type=int, default=0, help="updates on the demos/dataset before the first env step (default 0)"
     )
+    p.add_argument(
+        "--bc-data",
+        choices=("successes", "all"),
+        default=None,
+        help="which episodes of the demos/dataset are BC data (demo store, BC loss) for every algorithm: the "
+        "successful ones or all (the ARSQ paper's D4RL protocol); default: each algorithm's own",
+    )
     p.add_argument("--out", default=DEFAULT_OUT, help="output folder (rl-zoo3 layout plus the reports)")
     p.add_argument("--eval-every", type=int, default=None, help="env steps between evaluations (default: steps // 6)")
     p.add_argument("--eval-episodes", type=int, default=25, help="held-out episodes per evaluation")
@@ -257,6 +264,7 @@ def build_specs(args: argparse.Namespace) -> list[Any]:
             1,
             args.device,
             args.pretrain,
+            args.bc_data,
         )  # fmt: skip
         for task in args.tasks
         for algo in args.algos

@@ -69,6 +69,8 @@ class RunSpec:
     :param device: torch device
     :param pretrain: updates on the demo file's data before the first env step (the offline phase), followed
         by the evaluation at step 0; 0: none
+    :param bc_data: which episodes of the demo file are BC data for every algorithm (``"successes"``,
+        ``"all"``); ``None``: each algorithm's default
     """
 
     task: str
@@ -84,6 +86,7 @@ class RunSpec:
     threads: int = 1
     device: str = "auto"
     pretrain: int = 0
+    bc_data: str | None = None
 
     @property
     def name(self) -> str:
@@ -107,6 +110,8 @@ class RunSpec:
         }
         if self.pretrain:  # only when set: run folders of earlier versions (no pretraining) stay compatible
             settings["pretrain"] = self.pretrain
+        if self.bc_data is not None:
+            settings["bc_data"] = self.bc_data
         return settings
 
 
@@ -397,7 +402,9 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
                 raise RuntimeError(f"Checkpoint {ckpt} holds a model at {model.num_timesteps} steps, expected {state}")
             run.history.save_npz(run_dir / "evaluations.npz")
         else:
-            model = algos.build_model(spec.algo, env, hyperparams, demos, spec.seed, spec.steps, device=spec.device)
+            model = algos.build_model(
+                spec.algo, env, hyperparams, demos, spec.seed, spec.steps, device=spec.device, bc_data=spec.bc_data
+            )
             _write_zoo_config(spec, hyperparams, factory)
         # Where the numbers come from: the code's commit and the CPU (bf16 speed depends on it).
         provenance = {"commit": source_commit(), "hardware": hardware_info()}

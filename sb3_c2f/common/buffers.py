@@ -11,7 +11,8 @@ interleaved transitions of several envs share one store, and n-step returns and 
 follow episodes.
 
 **Demo flags.** Every row carries ``is_demo``. Demonstrations (successful episodes added with
-``add_episodes(..., as_demos=True)``) and successful online episodes (relabelling) are stored in the
+``add_episodes(..., as_demos="successes")``, the default, or every episode with ``as_demos="all"``) and
+successful online episodes (relabelling) are stored in the
 demo store *and* flagged in the online store, as in the authors' code; ``sample()`` returns the stored
 flags for both halves of the batch, so the BC loss applies to every flagged row wherever it was
 drawn from. Episodes added with ``as_demos=False`` are not flagged.
@@ -709,21 +710,23 @@ class DemoReplayBuffer(_Base):
         self.n_relabelled += 1
 
     # --- episodes from data -------------------------------------------------------------------
-    def add_episodes(self, episodes: Sequence[Episode], as_demos: bool = True) -> int:
+    def add_episodes(self, episodes: Sequence[Episode], as_demos: bool | str = "successes") -> int:
         """Add whole episodes (Minari layout; observations in the buffer's layout, actions in [-1, 1]).
 
-        Episodes always go into the online store; with ``as_demos`` the successful ones are also
-        flagged as demos there and go into the demo store (the demo store keeps only successes).
-        With ``frame_stack=K`` observations may be single frames (the Minari layout) or ``K``-frame
-        stacks, of which the newest frame is kept.
+        Episodes always go into the online store. ``as_demos`` says which of them are BC data, flagged as
+        demos there and also put into the demo store: ``"successes"`` (default; ``True`` is the same) the
+        successful ones only, ``"all"`` every episode (the authors' D4RL code: the whole dataset is BC
+        data), ``False`` none (plain offline data). With ``frame_stack=K`` observations may be single frames
+        (the Minari layout) or ``K``-frame stacks, of which the newest frame is kept.
 
         :return: the number of episodes added to the demo store
         """
+        mode = demo_mode(as_demos)
         n_demo = 0
         for i, ep in enumerate(episodes):
             validate_episode(ep, i)
             frames = self._episode_frames(ep["observations"], i)
-            demo = as_demos and is_successful(ep)
+            demo = mode == "all" or (mode == "successes" and is_successful(ep))
             fields = (ep["actions"], ep["rewards"], ep["terminations"], ep["truncations"])
             self.online.add_episode(frames, *fields, is_demo=demo)
             if demo:
@@ -943,6 +946,19 @@ def _check_memory(online: int, demos: int, layouts: dict[str | None, FrameLayout
     if mode == "error":
         raise MemoryError(message)
     warnings.warn(message)
+
+
+#: Which added episodes are BC data (``add_episodes(..., as_demos=...)``, the algorithms' ``bc_data``).
+DEMO_MODES = ("successes", "all")
+
+
+def demo_mode(as_demos: bool | str) -> str | None:
+    """``"successes"``, ``"all"`` or ``None`` (no episode is BC data) from an ``as_demos`` argument."""
+    if as_demos is True or as_demos is False:
+        return "successes" if as_demos else None
+    if as_demos not in DEMO_MODES:
+        raise ValueError(f"as_demos must be one of {DEMO_MODES} or True/False, got {as_demos!r}")
+    return str(as_demos)
 
 
 def _info_success(info: dict[str, Any]) -> bool:

@@ -33,7 +33,14 @@ from stable_baselines3.common.utils import configure_logger
 from stable_baselines3.common.vec_env import VecEnv
 from tqdm.auto import tqdm
 
-from sb3_c2f.common.buffers import DemoDictReplayBuffer, DemoReplayBuffer, DemoReplayBufferSamples, env_frame_stack
+from sb3_c2f.common.buffers import (
+    DEMO_MODES,
+    DemoDictReplayBuffer,
+    DemoReplayBuffer,
+    DemoReplayBufferSamples,
+    demo_mode,
+    env_frame_stack,
+)
 from sb3_c2f.common.demos import (
     DemoSource,
     Episode,
@@ -170,6 +177,9 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         demo store (and the online store) when the model is set up
     :param demo_batch_size: demo rows per batch, on top of ``batch_size`` online rows
     :param demo_buffer_size: capacity of the demo store (default: ``buffer_size``)
+    :param bc_data: which episodes of ``demonstrations`` are BC data (demo store, BC loss):
+        ``"successes"`` (default) or ``"all"`` (the authors' D4RL code: the whole dataset); see
+        :meth:`add_demonstrations`
     :param n_steps: n-step return length (1 in both authors' released configs)
     :param relabel_successes: copy successful online episodes into the demo store
     :param sampling: ``"episode"`` (authors': an episode uniformly, then a step in it) or
@@ -221,6 +231,7 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         demonstrations: DemoSource | None = None,
         demo_batch_size: int = 256,
         demo_buffer_size: int | None = None,
+        bc_data: str = "successes",
         relabel_successes: bool = True,
         sampling: str = "episode",
         rl_coef: float = 0.1,
@@ -240,6 +251,8 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
+        if bc_data not in DEMO_MODES:
+            raise ValueError(f"bc_data must be one of {DEMO_MODES}, got {bc_data!r}")
         if loss_normalization not in LOSS_NORMALIZATIONS:
             raise ValueError(f"loss_normalization must be one of {LOSS_NORMALIZATIONS}, got {loss_normalization!r}")
         if check_finite not in CHECK_FINITE_MODES:
@@ -281,6 +294,7 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         self.demo_batch_size = demo_batch_size
         self.demo_buffer_size = demo_buffer_size
         self.relabel_successes = relabel_successes
+        self.bc_data = bc_data
         self.sampling = sampling
         self.rl_coef = rl_coef
         self.bc_coef = bc_coef
@@ -344,7 +358,7 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         self.policy.check_finite = getattr(self, "check_finite", "raise")
         demos = getattr(self, "demonstrations", None)
         if demos is not None:
-            self.add_demonstrations(demos)
+            self.add_demonstrations(demos, as_demos=getattr(self, "bc_data", "successes"))
             # The episodes now live in the buffer; keep the source out of saved models.
             self.demonstrations = None
 
@@ -361,7 +375,7 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         super().set_env(env, force_reset)
         self.env_id = env_id_of(self.env) or getattr(self, "env_id", None)
 
-    def add_demonstrations(self, demonstrations: DemoSource, as_demos: bool = True) -> int:
+    def add_demonstrations(self, demonstrations: DemoSource, as_demos: bool | str = "successes") -> int:
         """Check episodes against the env's spaces and add them to the replay buffer.
 
         Actions are given in env units; observations as the env emits them (channel-last
@@ -370,10 +384,12 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         ``c2f_envs.generate_demos`` records them) or ``K``-frame stacks.
 
         :param demonstrations: episodes, a demo file path, or ``"minari:<id>"``
-        :param as_demos: also put them into the demo store (BC loss, demo half of each batch);
-            ``False`` adds them to the online store only (plain offline data)
+        :param as_demos: which episodes are BC data, also put into the demo store (BC loss, demo half of
+            each batch): ``"successes"`` (default; ``True`` is the same), ``"all"`` (every episode, as the
+            authors' D4RL code treats a dataset), ``False`` none (the online store only: plain offline data)
         :return: the number of episodes added
         """
+        demo_mode(as_demos)  # a bad value fails before any episode is read
         episodes = resolve_demonstrations(demonstrations)
         if not episodes:
             return 0
