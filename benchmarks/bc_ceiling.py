@@ -2,8 +2,9 @@
 
 For each registered Meta-World and robosuite task: the benchmark runner's 10 scripted demos (reset
 seeds 0, 1, ...; the same episodes every algorithm of the head-to-head gets), :class:`sb3_c2f.baselines.BC`
-(the head-to-head's ``bc``: its ``zoo_configs/bc.yml`` settings, a 256 x 256 MLP, MSE on the actions, 3,000
-Adam steps of 256 rows at learning rate 1e-3, no env interaction), then the
+(the head-to-head's ``bc`` settings from ``zoo_configs/bc.yml``: a 256 x 256 MLP, MSE on the actions, 3,000
+Adam steps of 256 rows at learning rate 1e-3, no env interaction; but on the raw env, without the config's
+``demo_action_scaling``, which the grid's ``bc`` runs with: a known gap, see the README), then the
 runner's evaluation: the deterministic policy on the 25 held-out reset seeds
 (``sb3_c2f.benchmark.evaluation``). Two seeds per task. The head-to-head's tasks are chosen from
 this table: tasks where BC stays below 50% leave room for RL to show something.
