@@ -48,6 +48,7 @@ def available_cores() -> int:
 
 def parser() -> argparse.ArgumentParser:
     from sb3_c2f.benchmark.algos import ALGOS
+    from sb3_c2f.common.buffers import DEMO_MODES
 
     p = argparse.ArgumentParser(
         prog="sb3-c2f-benchmark", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -74,7 +75,7 @@ def parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--bc-data",
-        choices=("successes", "all"),
+        choices=DEMO_MODES,
         default=None,
         help="which episodes of the demos/dataset are BC data (demo store, BC loss) for every algorithm: the "
         "successful ones or all (the ARSQ paper's D4RL protocol); default: each algorithm's own",
