@@ -2,11 +2,11 @@
 
 For each registered Meta-World and robosuite task: the benchmark runner's 10 scripted demos (reset
 seeds 0, 1, ...; the same episodes every algorithm of the head-to-head gets), :class:`sb3_c2f.baselines.BC`
-(the head-to-head's ``bc`` settings from ``zoo_configs/bc.yml``: a 256 x 256 MLP, MSE on the actions, 3,000
-Adam steps of 256 rows at learning rate 1e-3, no env interaction; but on the raw env, without the config's
-``demo_action_scaling``, which the grid's ``bc`` runs with: a known gap, see the README), then the
-runner's evaluation: the deterministic policy on the 25 held-out reset seeds
-(``sb3_c2f.benchmark.evaluation``). Two seeds per task. The head-to-head's tasks are chosen from
+built as the head-to-head's runner builds its ``bc`` (``sb3_c2f.benchmark.algos.prepare`` and
+``build_model`` on ``zoo_configs/bc.yml``: a 256 x 256 MLP, MSE on the actions, 3,000 Adam steps of 256 rows at
+learning rate 1e-3, no env interaction, and the config's data-driven action scaling), then the runner's
+evaluation: the deterministic policy on the 25 held-out reset seeds (``sb3_c2f.benchmark.evaluation``), on
+the same action-scaled env. Two seeds per task. The head-to-head's tasks are chosen from
 this table: tasks where BC stays below 50% leave room for RL to show something.
 
 Usage::
@@ -38,30 +38,31 @@ import torch as th
 RESULTS = Path(__file__).parent / "results"
 #: Settings that every run of one results file shares.
 SETTINGS = ("demos", "updates", "batch_size", "learning_rate", "net_arch", "eval_episodes")
+#: How the env and the demos are prepared: as the runner prepares them for ``bc`` (files without it predate that).
+ENV_SETTING = "zoo_configs/bc.yml via sb3_c2f.benchmark.algos.prepare (demo action scaling)"
 
 
 def run_task(task: str, seed: int, args: argparse.Namespace) -> dict[str, Any]:
-    import gymnasium as gym
-
-    from sb3_c2f.baselines import BC
+    from sb3_c2f.benchmark import algos
     from sb3_c2f.benchmark.cli import make_demos
     from sb3_c2f.benchmark.evaluation import evaluate_policy
 
     start = time.perf_counter()
     demos = make_demos(task, args.demos)
     demo_s = time.perf_counter() - start
-    model = BC(
-        "MlpPolicy",
-        task,
-        demonstrations=demos,
-        learning_rate=args.learning_rate,
-        batch_size=args.batch_size,
-        policy_kwargs={"net_arch": args.net_arch},
-        seed=seed,
-    )
-    model.pretrain(args.updates)
+    # The grid's bc: its config entry (env kwargs, demo action scaling) with this script's model settings.
+    hyperparams, make_env, demos = algos.prepare("bc", task, demos)
+    hyperparams = {
+        **hyperparams,
+        "learning_rate": args.learning_rate,
+        "batch_size": args.batch_size,
+        "offline_updates": args.updates,
+        "policy_kwargs": {"net_arch": args.net_arch},
+    }
+    model = algos.build_model("bc", make_env(), hyperparams, demos, seed, budget=0)
+    algos.pretrain(model, algos.offline_updates(model, 0))
     train_s = time.perf_counter() - start - demo_s
-    env = gym.make(task)
+    env = make_env()
     _, lengths, successes = evaluate_policy(model, env, args.eval_episodes)
     env.close()
     return {
@@ -71,6 +72,7 @@ def run_task(task: str, seed: int, args: argparse.Namespace) -> dict[str, Any]:
         "successes": successes.astype(int).tolist(),
         "mean_length": float(np.mean(lengths)),
         "demo_rows": model.n_demo_rows,
+        "demo_action_scaling": make_env.scaling is not None,
         "demo_seconds": round(demo_s, 1),
         "train_seconds": round(train_s, 1),
         "eval_seconds": round(time.perf_counter() - start - demo_s - train_s, 1),
@@ -145,6 +147,7 @@ def markdown(data: dict[str, Any]) -> str:
         "",
         f"BC: MLP {a['net_arch']}, MSE on the actions, {a['updates']} Adam steps of {a['batch_size']} rows at "
         f"learning rate {a['learning_rate']}, {a['demos']} scripted demos (the runner's), no env interaction; "
+        f"env and demos: {a.get('env', 'the raw env (no demo action scaling)')}; "
         f"success of the deterministic policy on the runner's {a['eval_episodes']} held-out episodes.",
         "",
         "| task | category | mean success | per seed |",
@@ -215,7 +218,8 @@ def main(argv: list[str] | None = None) -> None:
 
     path = Path(args.out)
     path.parent.mkdir(parents=True, exist_ok=True)
-    settings = {k: getattr(args, k) for k in SETTINGS}
+    settings: dict[str, Any] = {k: getattr(args, k) for k in SETTINGS}
+    settings["env"] = ENV_SETTING
     tasks = args.tasks or c2f_envs.list_tasks()
 
     def update(result: dict[str, Any] | None) -> dict[str, Any]:
