@@ -45,12 +45,12 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 #: ``choose_tasks`` on ``benchmarks/results/bc_ceiling.json`` (``tests/test_h2h_fair_script.py`` checks it).
 OPEN_TASKS: tuple[str, ...] = (
-    "C2F/MW-push-v3",
-    "C2F/MW-lever-pull-v3",
-    "C2F/MW-hammer-v3",
-    "C2F/MW-assembly-v3",
-    "C2F/MW-pick-out-of-hole-v3",
     "C2F/MW-shelf-place-v3",
+    "C2F/MW-sweep-into-v3",
+    "C2F/MW-pick-place-v3",
+    "C2F/MW-disassemble-v3",
+    "C2F/MW-coffee-pull-v3",
+    "C2F/MW-lever-pull-v3",
     "C2F/RS-Lift-v0",
     "C2F/RS-Door-v0",
 )

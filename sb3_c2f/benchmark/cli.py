@@ -29,8 +29,8 @@ from pathlib import Path
 from typing import Any
 
 #: The default head-to-head (sized for about 15 minutes on 2 cores; see docs/benchmark.md): two of the fair
-#: grid's open tasks (benchmarks/h2h_fair.py; BC 44% and 48% in bc_ceiling.md) with the shortest episodes.
-DEFAULT_TASKS = ("C2F/MW-hammer-v3", "C2F/MW-push-v3")
+#: grid's open Meta-World tasks (benchmarks/h2h_fair.py; BC 46% and 38% in bc_ceiling.md) with the shortest episodes.
+DEFAULT_TASKS = ("C2F/MW-sweep-into-v3", "C2F/MW-pick-place-v3")
 DEFAULT_ALGOS = ("cqn", "drqv2plus", "bc")
 DEFAULT_SEEDS = (0,)
 DEFAULT_STEPS = 3000
