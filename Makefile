@@ -16,7 +16,7 @@ $(STAMP): setup.cfg setup.py pyproject.toml Makefile
 
 setup: $(STAMP)
 
-## The default head-to-head benchmark (CQN vs DrQ-v2+ vs BC, two open Meta-World tasks, 10 demos; about 12 min on 2 cores):
+## The default head-to-head benchmark (CQN vs DrQ-v2+ vs BC, two open Meta-World tasks, 10 demos; about 15 min on 2 cores):
 ## prints the table and the path of the PNGs (runs/bench/). Running it again resumes or skips the runs.
 run: $(STAMP)
 	$(PY) -m sb3_c2f.benchmark
