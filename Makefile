@@ -23,7 +23,7 @@ run: $(STAMP)
 
 ## The default test suite (slow tests excluded).
 test: $(STAMP)
-	$(PY) -m pytest -q -m "not slow"
+	$(PY) -m pytest -q -m "not slow" --durations=15
 
 test-all: $(STAMP)
 	$(PY) -m pytest -q

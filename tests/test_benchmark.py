@@ -98,7 +98,13 @@ def test_tiny_grid_writes_reports_then_skips_finished_runs(tmp_path, tiny_conf, 
     assert cli.main(_args(out, tiny_conf, ["cqn", "sac"], 200)) == 0
     assert "2 finished already, 0 to run" in capsys.readouterr().out
     assert (out / "sac" / "C2F-FineReach-v0_1" / "run.json").stat().st_mtime_ns == first
-    # rl-zoo3's all_plots reads the layout (results and successes of evaluations.npz).
+
+
+@pytest.mark.slow
+def test_rl_zoo3_all_plots_reads_the_grid(tmp_path, tiny_conf):
+    """rl-zoo3's all_plots reads the layout (results and successes of evaluations.npz): a subprocess of rl-zoo3."""
+    out = tmp_path / "bench"
+    assert cli.main(_args(out, tiny_conf, ["cqn", "sac"], 100, workers="2")) == 0
     cmd = [sys.executable, "-m", "rl_zoo3.cli", "all_plots", "-a", "cqn", "sac", "-e", "C2F-FineReach-v0",
            "-f", str(out), "--no-display", "-k", "successes", "-o", str(tmp_path / "plots")]  # fmt: skip
     result = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=_env())
@@ -172,10 +178,44 @@ def test_bad_dataset_options_give_clear_errors(tmp_path, tiny_conf, monkeypatch)
     assert len(load_episodes(path)) == 1
 
 
+def test_a_run_that_dies_after_a_checkpoint_resumes_there(tmp_path, tiny_conf, monkeypatch):
+    """The fast, in-process smoke of the SIGKILL test below (slow): the same resume, without the processes."""
+    from sb3_c2f.benchmark import runner
+    from sb3_c2f.common.demos import save_episodes
+
+    out = tmp_path / "bench"
+    demos = save_episodes(out / "demos" / "C2F-FineReach-v0_2.npz", c2f_envs.toy.fine_reach_demos(2))
+    spec = RunSpec(TASK, "sac", 0, 300, 100, 3, 100, str(demos), str(out), conf_dir=str(tiny_conf))
+    checkpoint = runner._Run.checkpoint
+
+    def die_after_the_first(self, model):
+        checkpoint(self, model)
+        raise RuntimeError("the process died here")
+
+    threads = th.get_num_threads()
+    try:
+        monkeypatch.setattr(runner._Run, "checkpoint", die_after_the_first)
+        died = execute(spec)
+        assert died["status"] == "failed" and "the process died here" in died["error"]
+        monkeypatch.setattr(runner._Run, "checkpoint", checkpoint)
+        state = json.loads((spec.run_dir / "checkpoint" / "latest.json").read_text())
+        assert state["timesteps"] == 100
+        assert execute(spec)["status"] == "finished"
+    finally:
+        th.set_num_threads(threads)  # execute() set the run's thread budget in this process
+    ev = load_evaluations(spec.run_dir / "evaluations.npz")
+    assert ev["timesteps"].tolist() == [0, 100, 200, 300]  # none missing, none repeated
+    np.testing.assert_array_equal(ev["results"][:2], [h["returns"] for h in state["history"]])
+    info = json.loads((spec.run_dir / "run.json").read_text())
+    assert info["status"] == "finished" and [r["timesteps"] for r in info["resumed"]] == [100]
+    assert info["resumed"][0]["n_demo_rows"] == state["n_demo_rows"] >= 2
+
+
+@pytest.mark.slow
 def test_resume_after_sigkill_keeps_the_eval_schedule_and_demo_store(tmp_path, tiny_conf):
     out = tmp_path / "bench"
-    steps = 1000
-    cmd = [sys.executable, "-m", "sb3_c2f.benchmark", *_args(out, tiny_conf, ["sac"], steps, checkpoint_every="200")]
+    steps = 400
+    cmd = [sys.executable, "-m", "sb3_c2f.benchmark", *_args(out, tiny_conf, ["sac"], steps, checkpoint_every="100")]
     run_dir = out / "sac" / "C2F-FineReach-v0_1"
     latest = run_dir / "checkpoint" / "latest.json"
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=_env())
@@ -186,7 +226,7 @@ def test_resume_after_sigkill_keeps_the_eval_schedule_and_demo_store(tmp_path, t
             state = json.loads(latest.read_text())
         except (FileNotFoundError, json.JSONDecodeError):
             state = None
-        if state is not None and state["timesteps"] >= 200:
+        if state is not None and state["timesteps"] >= 100:
             break
         time.sleep(0.05)
     assert proc.poll() is None, "the run finished before it could be killed: " + proc.stderr.read().decode()[-2000:]

@@ -9,6 +9,7 @@ import pytest
 from conftest import load_benchmark_script
 
 
+@pytest.mark.slow  # the whole script (every section, a profile, a throughput run): an end-to-end job
 def test_cost_script_measures_every_section_on_cpu(tmp_path):
     cost = load_benchmark_script("cost")
     results = cost.main(["--quick", "--device", "cpu", "--bf16", "on", "--out", str(tmp_path)])

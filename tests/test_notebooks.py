@@ -4,10 +4,18 @@ Each notebook is executed with nbclient in a fresh ipykernel of this interpreter
 ``sys.executable``, so no other Python's ``python3`` kernel is picked up), with ``C2F_NOTEBOOK_SMOKE=1``, the
 repository as the kernel's working directory and first on ``PYTHONPATH``, and its outputs under ``tmp_path``.
 Each notebook ends with a cell that prints one JSON line of its key results, which the checks below read.
+
+The executions are end-to-end jobs (a minute or more each on 2 cores) and are marked ``slow`` (``make
+test-all`` runs them). The default run keeps fast smokes of every notebook: its cells compile and every name
+it imports exists; the code paths the notebooks drive are tested on their own (``cli.main`` in
+``test_benchmark.py``, pixel CQN in ``test_integration.py`` and ``envs/test_frame_stack.py``, the motivating
+example in ``test_arsq_motivating.py``).
 """
 
 from __future__ import annotations
 
+import ast
+import importlib
 import json
 import os
 import sys
@@ -35,6 +43,34 @@ def test_notebooks_are_valid_json_with_code():
         # One budget switch, read by every notebook; MuJoCo's GL backend set in the first code cell.
         assert any('os.environ.get("C2F_NOTEBOOK_SMOKE") == "1"' in src for src in sources), path.name
         assert 'os.environ.setdefault("MUJOCO_GL", "egl")' in sources[0], path.name
+
+
+def _code(path: Path) -> str:
+    """The notebook's code cells as one Python source (IPython magics and shell lines as ``pass``)."""
+    nb = json.loads(path.read_text())
+    sources = ["".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "code"]
+    lines = ("pass" if line.lstrip().startswith(("%", "!")) else line for src in sources for line in src.splitlines())
+    return "\n".join(lines)
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
+def test_every_name_a_notebook_imports_exists(path, monkeypatch):
+    """The fast smoke of each notebook: an API it uses that was renamed or removed fails here, not in a kernel."""
+    pytest.importorskip("metaworld")
+    monkeypatch.syspath_prepend(str(ROOT / "examples"))  # as notebook 03 does
+    imported = 0
+    for node in ast.walk(ast.parse(_code(path))):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                importlib.import_module(alias.name)
+                imported += 1
+        elif isinstance(node, ast.ImportFrom) and node.module is not None:
+            module = importlib.import_module(node.module)
+            for alias in node.names:
+                if not hasattr(module, alias.name):  # a submodule (``from sb3_c2f.benchmark import cli``)
+                    importlib.import_module(f"{node.module}.{alias.name}")
+                imported += 1
+    assert imported >= 3, f"{path.name} imports almost nothing: is it parsed?"
 
 
 def _kernel_manager(tmp_path: Path) -> Any:
@@ -92,6 +128,7 @@ def kernel_deps():
 
 
 @pytest.mark.render
+@pytest.mark.slow
 def test_quickstart_pixels(kernel_deps, tmp_path):
     nb, res, seconds = execute(ROOT / "notebooks" / "01_quickstart_pixels.ipynb", tmp_path)
     print(f"01_quickstart_pixels: {seconds:.0f} s")
@@ -106,6 +143,7 @@ def test_quickstart_pixels(kernel_deps, tmp_path):
     assert (tmp_path / "runs" / "01_quickstart_pixels_smoke" / "cqn_pixels_state.zip").exists()
 
 
+@pytest.mark.slow
 def test_head_to_head(kernel_deps, tmp_path):
     nb, res, seconds = execute(ROOT / "notebooks" / "02_head_to_head.ipynb", tmp_path)
     print(f"02_head_to_head: {seconds:.0f} s")
@@ -121,6 +159,7 @@ def test_head_to_head(kernel_deps, tmp_path):
     assert (out / "results.csv").exists() and (out / "learning_curves.png").exists()
 
 
+@pytest.mark.slow
 def test_arsq_suboptimal_data(kernel_deps, tmp_path):
     nb, res, seconds = execute(ROOT / "notebooks" / "03_arsq_suboptimal_data.ipynb", tmp_path)
     print(f"03_arsq_suboptimal_data: {seconds:.0f} s")
