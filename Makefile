@@ -29,8 +29,8 @@ test-all: $(STAMP)
 	$(PY) -m pytest -q
 
 lint: $(STAMP)
-	$(PY) -m ruff check sb3_c2f c2f_envs tests benchmarks
-	$(PY) -m mypy sb3_c2f c2f_envs
+	$(PY) -m ruff check sb3_c2f c2f_envs c2f_episodes tests benchmarks
+	$(PY) -m mypy sb3_c2f c2f_envs c2f_episodes
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -16,18 +16,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-
-def channel_axis(shape: tuple[int, ...]) -> int:
-    """The axis along which frames are stacked: the channel axis of an observation array.
-
-    ``0`` for a channel-first image (SB3's rule: the smallest of three dimensions comes first, as
-    after ``VecTransposeImage``), otherwise the last axis (channel-last images, vectors).
-    """
-    if not shape:
-        raise ValueError("Cannot stack scalar observations: frame stacking needs arrays with at least one axis")
-    if len(shape) == 3 and int(np.argmin(shape)) == 0:
-        return 0
-    return len(shape) - 1
+from c2f_episodes.frames import channel_axis
 
 
 def _stack_box(space: spaces.Box, k: int, key: str | None) -> spaces.Box:
@@ -101,15 +90,3 @@ class FrameStack(gym.Wrapper, gym.utils.RecordConstructorArgs):
         obs, reward, terminated, truncated, info = self.env.step(action)
         self._frames.append(obs)
         return self._observation(), reward, terminated, truncated, info
-
-
-def single_frame_shape(shape: tuple[int, ...], k: int, key: str | None = None) -> tuple[int, ...]:
-    """The shape of one frame of a ``k``-frame stack of ``shape`` (the channel axis divided by ``k``)."""
-    axis = channel_axis(shape)
-    if shape[axis] % k:
-        where = f"observation key {key!r}" if key is not None else "observations"
-        raise ValueError(
-            f"The {where} of shape {shape} cannot hold {k} stacked frames: axis {axis} ({shape[axis]}) "
-            f"is not a multiple of frame_stack={k}"
-        )
-    return shape[:axis] + (shape[axis] // k,) + shape[axis + 1 :]

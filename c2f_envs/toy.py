@@ -25,8 +25,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from c2f_envs.episodes import Episode
 from c2f_envs.registration import register_task
+from c2f_episodes import Episode
 
 #: The Gymnasium id of :class:`FineReachEnv`.
 FINE_REACH_ID = "C2F/FineReach-v0"

@@ -81,20 +81,32 @@ def test_one_episode_type_for_both_packages():
     import sys
 
     import c2f_envs.demos
-    import c2f_envs.episodes
+    import c2f_episodes
     import sb3_c2f.common.demos as demos
 
-    assert demos.Episode is c2f_envs.episodes.Episode is c2f_envs.demos.Episode
-    assert demos.EpisodeRecorder is c2f_envs.episodes.EpisodeRecorder is c2f_envs.demos.EpisodeRecorder
+    assert demos.Episode is c2f_episodes.Episode is c2f_envs.demos.Episode
+    assert demos.EpisodeRecorder is c2f_episodes.EpisodeRecorder is c2f_envs.demos.EpisodeRecorder
+    assert demos.save_episodes is c2f_episodes.save_episodes and demos.load_episodes is c2f_episodes.load_episodes
     rec = demos.EpisodeRecorder(np.zeros(2), seed=3)
     rec.add(np.ones(2), np.zeros(1), 1.0, True, False, {"is_success": True})
     ep = rec.episode()
     validate_episode(ep)
     assert ep["seed"] == 3 and is_successful(ep) and set(ep) == set(demos.Episode.__annotations__)
     # The envs package stays import-light: no torch, no simulator.
-    code = "import sys, c2f_envs, c2f_envs.episodes; print(sorted({'torch', 'mujoco', 'metaworld'} & set(sys.modules)))"
+    code = "import sys, c2f_envs; print(sorted({'torch', 'mujoco', 'metaworld'} & set(sys.modules)))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+    # The episode package needs numpy alone; the algorithms do not import the env suite (nor register its ids).
+    code = "import sys, c2f_episodes; print(sorted({'torch', 'gymnasium', 'c2f_envs', 'sb3_c2f'} & set(sys.modules)))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+    code = (
+        "import sys, gymnasium as gym, sb3_c2f, sb3_c2f.cqn, sb3_c2f.arsq, sb3_c2f.baselines\n"
+        "print([m for m in sys.modules if m.split('.')[0] in ('c2f_envs', 'metaworld', 'robosuite', 'mujoco')],"
+        " [i for i in gym.registry if i.startswith('C2F/')])"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[] []"
 
 
 def test_check_actions_bounds():

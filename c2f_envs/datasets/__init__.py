@@ -37,8 +37,8 @@ import numpy as np
 from gymnasium import spaces
 
 from c2f_envs.demos import hold_action, record_episode
-from c2f_envs.episodes import Episode
 from c2f_envs.toy import FINE_REACH_ID
+from c2f_episodes import Episode
 
 QUALITIES = ("expert", "noisy", "mixed", "replay")
 #: The simulator-free toy task also has datasets (cheap tests, quick starts).

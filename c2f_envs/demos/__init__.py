@@ -4,7 +4,7 @@ Episodes use the Minari layout: a dict with ``observations`` (``T + 1`` rows; fo
 spaces a dict of arrays), ``actions`` ``[T, act_dim]`` float32, ``rewards`` ``[T]`` float32,
 ``terminations`` / ``truncations`` ``[T]`` bool, ``infos`` (``{"is_success": [T] bool}``) and ``seed``,
 the reset seed that replays the episode: ``env.reset(seed=ep["seed"])`` then ``ep["actions"]`` in order
-(:class:`c2f_envs.episodes.Episode`). Observations are single frames, also for ``frame_stack=K``.
+(:class:`c2f_episodes.Episode`). Observations are single frames, also for ``frame_stack=K``.
 
 Meta-World: hand-space (``ee_delta``) demos come from Meta-World's scripted policies run in the env
 itself. Joint-space (``joint_delta``) demos replay the joint trajectory of that expert, run on a hand-space
@@ -25,7 +25,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from c2f_envs.episodes import Episode, EpisodeRecorder
+from c2f_episodes import Episode, EpisodeRecorder
 
 
 class DemoGenerationError(RuntimeError):

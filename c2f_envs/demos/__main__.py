@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from c2f_envs.demos import generate_demos
-from c2f_envs.episodes import Episode
+from c2f_episodes import Episode
 
 
 def _dataset_stem(env_id: str, control: str, obs: str) -> str:
@@ -76,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     episodes = generate_demos(args.env, args.episodes, seed=args.seed, max_attempts=args.max_attempts, **make_kwargs)
 
     # The on-disk format belongs to the algorithm package; imported here so that c2f_envs never needs it.
-    from sb3_c2f.common.demos import save_episodes
+    from c2f_episodes import save_episodes
 
     args.out.mkdir(parents=True, exist_ok=True)
     stem = _dataset_stem(args.env, args.control, args.obs)

@@ -33,6 +33,7 @@ from sb3_c2f.common.demos import (
     match_observations,
     resolve_demonstrations,
 )
+from sb3_c2f.common.utils import import_env_suite
 
 SelfBC = TypeVar("SelfBC", bound="BC")
 
@@ -76,6 +77,7 @@ class BC(TD3):
         bc_data: str = "all",
         **kwargs: Any,
     ) -> None:
+        import_env_suite(env)
         if bc_data not in DEMO_MODES:
             raise ValueError(f"bc_data must be one of {DEMO_MODES}, got {bc_data!r}")
         super().__init__(

@@ -44,6 +44,7 @@ from torch.nn import functional as F
 from sb3_c2f.baselines.common import UpdateStats, sample_with_demo_flags, smoothed_target_actions
 from sb3_c2f.common.distributional import expectation, make_support, project
 from sb3_c2f.common.networks import Trunks
+from sb3_c2f.common.utils import import_env_suite
 
 
 class TrunkExtractor(BaseFeaturesExtractor):
@@ -145,6 +146,7 @@ class DrQV2Plus(TD3):
         policy_kwargs: dict[str, Any] | None = None,
         **kwargs: Any,
     ) -> None:
+        import_env_suite(env)
         self.bc_lambda, self.exploration_std = bc_lambda, exploration_std
         super().__init__(
             policy,

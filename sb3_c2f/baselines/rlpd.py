@@ -30,6 +30,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from sb3_c2f.baselines.common import UpdateStats
+from sb3_c2f.common.utils import import_env_suite
 
 
 class LayerNormCritic(ContinuousCritic):
@@ -86,6 +87,7 @@ class RLPD(SAC):
         gradient_steps: int = 20,
         **kwargs: Any,
     ) -> None:
+        import_env_suite(env)
         self.num_min_qs = num_min_qs
         super().__init__(policy, env, target_entropy=target_entropy, gradient_steps=gradient_steps, **kwargs)
 

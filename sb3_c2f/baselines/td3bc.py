@@ -23,6 +23,7 @@ from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
 from sb3_c2f.baselines.common import UpdateStats, sample_with_demo_flags, smoothed_target_actions
+from sb3_c2f.common.utils import import_env_suite
 
 
 class TD3BC(TD3):
@@ -35,6 +36,7 @@ class TD3BC(TD3):
     """
 
     def __init__(self, policy: Any, env: Any, alpha: float = 2.5, **kwargs: Any) -> None:
+        import_env_suite(env)
         if alpha < 0:
             raise ValueError(f"alpha must be >= 0, got {alpha}")
         self.alpha = alpha

@@ -49,7 +49,7 @@ from gymnasium import spaces
 from stable_baselines3.common.buffers import BaseBuffer, DictReplayBuffer, ReplayBuffer
 from stable_baselines3.common.vec_env import VecNormalize
 
-from c2f_envs.frame_stack import channel_axis, single_frame_shape
+from c2f_episodes import channel_axis, single_frame_shape
 from sb3_c2f.common.demos import Episode, is_successful, validate_episode
 from sb3_c2f.common.utils import (
     CHECK_FINITE_MODES,

@@ -1,7 +1,7 @@
 """Demonstration episodes: the Minari episode layout, validation against an env, and storage.
 
-An episode (:class:`Episode`, defined in :mod:`c2f_envs.episodes` and re-exported here with
-:class:`EpisodeRecorder`, so that both packages share one type) is a dict with
+An episode (:class:`Episode`, defined in the numpy-only package :mod:`c2f_episodes` and re-exported here
+with its recorder, checks and file format, so that both packages share one type) is a dict with
 
 - ``observations``: ``T + 1`` rows (an array, or a dict of arrays for Dict spaces),
 - ``actions``: ``[T, act_dim]`` in env units,
@@ -19,15 +19,23 @@ from __future__ import annotations
 import os
 import re
 from collections.abc import Iterable, Mapping, Sequence
-from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 
-from c2f_envs.episodes import Episode, EpisodeRecorder
-from c2f_envs.frame_stack import channel_axis, single_frame_shape
-from sb3_c2f.common.utils import atomic_write, first_non_finite
+from c2f_episodes import (
+    Episode,
+    EpisodeRecorder,
+    channel_axis,
+    check_finite_episode,
+    episode_length,
+    is_successful,
+    load_episodes,
+    save_episodes,
+    single_frame_shape,
+    validate_episode,
+)
 
 __all__ = [
     "DemoSource",
@@ -35,6 +43,7 @@ __all__ = [
     "EpisodeRecorder",
     "check_actions",
     "check_finite_episode",
+    "episode_length",
     "is_successful",
     "load_episodes",
     "load_minari",
@@ -48,67 +57,6 @@ __all__ = [
 ]
 
 DemoSource = str | os.PathLike | Sequence[Episode]
-
-_REQUIRED = ("observations", "actions", "rewards", "terminations", "truncations")
-_FORMAT_VERSION = 1
-
-
-def _obs_len(obs: Any) -> int:
-    if isinstance(obs, Mapping):
-        lengths = {len(v) for v in obs.values()}
-        if len(lengths) != 1:
-            raise ValueError(f"Observation keys of an episode have different lengths: {sorted(lengths)}")
-        return lengths.pop()
-    return len(obs)
-
-
-def episode_length(episode: Episode) -> int:
-    return len(episode["actions"])
-
-
-def validate_episode(episode: Episode, index: int = 0) -> None:
-    """Check that ``episode`` follows the Minari layout (``T + 1`` observations, ``T`` of the rest)
-    and that its observations, actions and rewards are finite.
-
-    :raises ValueError: naming the episode, the key and the first step at fault
-    """
-    if not isinstance(episode, Mapping):
-        raise TypeError(f"Episode {index} must be a dict with keys {_REQUIRED}, got {type(episode).__name__}")
-    missing = [k for k in _REQUIRED if k not in episode]
-    if missing:
-        raise ValueError(f"Episode {index} lacks {missing}; an episode needs {list(_REQUIRED)} (Minari layout)")
-    t = episode_length(episode)
-    if t == 0:
-        raise ValueError(f"Episode {index} has no transitions")
-    if _obs_len(episode["observations"]) != t + 1:
-        raise ValueError(
-            f"Episode {index} has {t} actions but {_obs_len(episode['observations'])} observations; "
-            f"it needs T + 1 = {t + 1} observations (the final observation included)"
-        )
-    for key in ("rewards", "terminations", "truncations"):
-        if len(episode[key]) != t:
-            raise ValueError(f"Episode {index}: {key} has {len(episode[key])} rows, expected {t} (one per action)")
-    check_finite_episode(episode, index)
-
-
-def check_finite_episode(episode: Episode, index: int = 0) -> None:
-    """Reject NaN and inf in an episode's observations, actions and rewards (one pass over each array).
-
-    A single NaN in a demonstration turns every loss it enters into NaN; found here, it is reported
-    with its place before anything is trained on it.
-
-    :raises ValueError: naming the episode, the key and the first step holding a non-finite value
-    """
-    for name in ("observations", "actions", "rewards"):
-        found = first_non_finite(episode[name])  # type: ignore[literal-required]
-        if found is None:
-            continue
-        key, step, count = found
-        where = f"{name}[{key!r}]" if key is not None else name
-        raise ValueError(
-            f"Episode {index}: {where} hold a non-finite value (NaN or inf) at step {step} ({count} in all). "
-            "Demonstrations and datasets must be finite: repair or drop that episode (or re-record it)."
-        )
 
 
 def match_observations(obs: Any, space: spaces.Space, index: int = 0, frame_stack: int = 1) -> Any:
@@ -170,66 +118,6 @@ def check_actions(actions: np.ndarray, space: spaces.Box, index: int = 0) -> np.
             "or record the demos in the same control mode."
         )
     return np.clip(actions, space.low, space.high)
-
-
-def is_successful(episode: Episode) -> bool:
-    """An episode counts as a success if it terminated with ``info['is_success']``/``['success']`` set,
-    or (without infos) ended in a termination with positive reward."""
-    infos = episode.get("infos") or {}
-    for key in ("is_success", "success"):
-        if key in infos and len(infos[key]) > 0:
-            return bool(np.asarray(infos[key])[-1])
-    return bool(np.asarray(episode["terminations"])[-1]) and float(np.asarray(episode["rewards"])[-1]) > 0
-
-
-# --- storage ------------------------------------------------------------------------------
-
-
-def save_episodes(path: str | os.PathLike, episodes: Sequence[Episode]) -> Path:
-    """Write episodes to one compressed ``.npz`` file, atomically (a temp file then rename).
-
-    :return: the path written (``.npz`` appended if missing)
-    """
-    path = Path(path)
-    if path.suffix != ".npz":
-        path = path.with_suffix(path.suffix + ".npz")
-    arrays: dict[str, np.ndarray] = {"format_version": np.array(_FORMAT_VERSION), "n_episodes": np.array(len(episodes))}
-    for i, ep in enumerate(episodes):
-        validate_episode(ep, i)
-        for key, value in ep.items():
-            if key == "seed":
-                arrays[f"ep{i}/seed"] = np.array(-1 if value is None else value, dtype=np.int64)
-            elif isinstance(value, Mapping):
-                for sub, arr in value.items():
-                    arrays[f"ep{i}/{key}/{sub}"] = np.asarray(arr)
-            else:
-                arrays[f"ep{i}/{key}"] = np.asarray(value)
-    atomic_write(path, "npz", lambda f: np.savez_compressed(f, **arrays))
-    return path
-
-
-def load_episodes(path: str | os.PathLike) -> list[Episode]:
-    """Read a file written by :func:`save_episodes`."""
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"No demonstration file at {path}")
-    with np.load(path, allow_pickle=False) as data:
-        if "n_episodes" not in data:
-            raise ValueError(f"{path} is not a demonstration file written by sb3_c2f.common.demos.save_episodes")
-        episodes: list[dict[str, Any]] = [{} for _ in range(int(data["n_episodes"]))]
-        for name in data.files:
-            if not name.startswith("ep"):
-                continue
-            head, *rest = name.split("/")
-            ep = episodes[int(head[2:])]
-            if rest == ["seed"]:
-                seed = int(data[name])
-                ep["seed"] = None if seed < 0 else seed
-            elif len(rest) == 1:
-                ep[rest[0]] = data[name]
-            else:
-                ep.setdefault(rest[0], {})[rest[1]] = data[name]
-    return cast(list[Episode], episodes)
 
 
 #: ``select=`` values: ``top``, ``middle`` or ``bottom`` and a percentage, e.g. ``"top30"``.

@@ -57,6 +57,7 @@ from sb3_c2f.common.utils import (
     atomic_write,
     check_saved_version,
     describe_non_finite,
+    import_env_suite,
     package_version,
 )
 
@@ -259,6 +260,7 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
             raise ValueError(f"check_finite must be one of {CHECK_FINITE_MODES}, got {check_finite!r}")
         if env is not None:
             # Check before SB3's assertion so that the user gets an actionable message.
+            import_env_suite(env)
             env = maybe_make_env(env, verbose)
             check_action_space(env.action_space)  # type: ignore[union-attr]
         policy_kwargs = dict(policy_kwargs or {})
