@@ -145,8 +145,10 @@ def test_dataset_offline_to_online_evaluates_after_pretraining(tmp_path, tiny_co
         run_dir = out / algo / "C2F-FineReach-v0_1"
         info = json.loads((run_dir / "run.json").read_text())
         assert info["settings"]["demos"] == "C2F-FineReach-v0_noisy_2.npz" and info["settings"]["pretrain"] == 50
-        assert info["pretrain_updates"] == 50 and 0.0 <= info["offline_success"] <= 1.0
-        assert load_evaluations(run_dir / "evaluations.npz")["timesteps"].tolist() == [0, 100, 200]
+        ev = load_evaluations(run_dir / "evaluations.npz")
+        assert ev["timesteps"].tolist() == [0, 100, 200]
+        # The offline success is the step-0 evaluation's, after the 50 offline updates.
+        assert info["pretrain_updates"] == 50 and info["offline_success"] == pytest.approx(ev["successes"][0].mean())
         # 50 offline updates, then one per env step (learning_starts 0, train_freq 1).
         assert cls.load(run_dir / "C2F-FineReach-v0.zip")._n_updates == 50 + 200
     with pytest.raises(SystemExit, match="other settings.*pretrain: 50 there, 10 now"):
