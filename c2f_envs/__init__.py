@@ -10,8 +10,8 @@ replay) as local Minari datasets (``c2f_envs.datasets``).
 from c2f_envs.datasets import QUALITIES, GradedDataset, dataset_episodes, make_dataset
 from c2f_envs.demos import DemoGenerationError, generate_demos
 from c2f_envs.registration import list_tasks, register_envs
-from c2f_envs.tasks import ID_PREFIX, RS_ID_PREFIX, RS_TASKS, TASKS, RobosuiteTaskSpec, TaskSpec
-from c2f_envs.toy import fine_reach_demos, register_toy_envs
+from c2f_envs.tasks import ID_PREFIX, RS_ID_PREFIX, RS_TASKS, TASKS, TOY_TASKS, RobosuiteTaskSpec, TaskSpec, ToyTaskSpec
+from c2f_envs.toy import fine_reach_demos
 
 register_envs()
 
@@ -21,15 +21,16 @@ __all__ = [
     "RS_ID_PREFIX",
     "RS_TASKS",
     "TASKS",
+    "TOY_TASKS",
     "DemoGenerationError",
     "GradedDataset",
     "RobosuiteTaskSpec",
     "TaskSpec",
+    "ToyTaskSpec",
     "dataset_episodes",
     "fine_reach_demos",
     "generate_demos",
     "list_tasks",
     "make_dataset",
     "register_envs",
-    "register_toy_envs",
 ]

@@ -12,7 +12,7 @@ from typing import Any
 import gymnasium as gym
 from gymnasium.envs.registration import load_env_creator
 
-from c2f_envs.tasks import RS_TASKS, TASKS
+from c2f_envs.tasks import RS_TASKS, TASKS, TOY_TASKS
 
 #: The entry point of every registered id: :func:`make_env`.
 ENTRY_POINT = "c2f_envs.registration:make_env"
@@ -20,8 +20,13 @@ ENTRY_POINT = "c2f_envs.registration:make_env"
 METAWORLD_ENTRY_POINT = "c2f_envs.metaworld_env:MetaWorldC2FEnv"
 #: The env class of the robosuite tasks.
 ROBOSUITE_ENTRY_POINT = "c2f_envs.robosuite_env:RobosuiteC2FEnv"
-#: The suites of :func:`list_tasks`.
-SUITES = ("metaworld", "robosuite")
+#: The suites of :func:`list_tasks`: the two benchmark suites, and the simulator-free toy tasks.
+SUITES = ("metaworld", "robosuite", "toy")
+#: The scripted planner (``"module:Class"``) of each benchmark suite; a toy task names its own.
+PLANNERS = {
+    "metaworld": "c2f_envs.demos:ScriptedPlanner",
+    "robosuite": "c2f_envs.demos.robosuite:RobosuitePlanner",
+}
 
 
 def make_env(env_entry_point: str, frame_stack: int = 1, **kwargs: Any) -> gym.Env:
@@ -63,18 +68,39 @@ def register_task(env_id: str, env_entry_point: str, max_episode_steps: int | No
 
 
 def register_envs() -> None:
-    """Register every task of :data:`c2f_envs.tasks.TASKS` and :data:`c2f_envs.tasks.RS_TASKS` (idempotent)."""
+    """Register every task of :data:`c2f_envs.tasks.TASKS`, :data:`~c2f_envs.tasks.RS_TASKS` and
+    :data:`~c2f_envs.tasks.TOY_TASKS` (idempotent)."""
     for env_id, spec in TASKS.items():
         register_task(env_id, METAWORLD_ENTRY_POINT, spec.max_episode_steps, task=spec.mw_name)
     for env_id, rs_spec in RS_TASKS.items():
         register_task(env_id, ROBOSUITE_ENTRY_POINT, rs_spec.max_episode_steps, task=rs_spec.rs_name)
+    for env_id, toy_spec in TOY_TASKS.items():
+        register_task(env_id, toy_spec.entry_point, toy_spec.max_episode_steps)
+
+
+def suite_of(env_id: str) -> str | None:
+    """The suite of a registered task id (one of :data:`SUITES`), ``None`` for any other id."""
+    tables: tuple[dict[str, Any], ...] = (TASKS, RS_TASKS, TOY_TASKS)
+    for suite, table in zip(SUITES, tables, strict=True):
+        if env_id in table:
+            return suite
+    return None
+
+
+def planner_entry_point(env_id: str) -> str | None:
+    """``"module:Class"`` of the scripted planner of ``env_id`` (``None``: no scripted demos for it)."""
+    suite = suite_of(env_id)
+    if suite == "toy":
+        return TOY_TASKS[env_id].planner
+    return PLANNERS.get(suite or "")
 
 
 def list_tasks(suite: str | None = None) -> list[str]:
     """Registered ids of the suite in the order of the tasks tables: Meta-World's, then robosuite's.
 
-    :param suite: ``None`` (every task), ``"metaworld"`` (e.g. ``"C2F/MW-drawer-open-v3"``) or
-        ``"robosuite"`` (e.g. ``"C2F/RS-Lift-v0"``).
+    :param suite: ``None`` (every task of the two benchmark suites), ``"metaworld"`` (e.g.
+        ``"C2F/MW-drawer-open-v3"``), ``"robosuite"`` (e.g. ``"C2F/RS-Lift-v0"``) or ``"toy"`` (the
+        simulator-free ``C2F/FineReach-v0`` and ``C2F/Precision-v0``, left out of ``None``: they are not benchmarks).
     """
     if suite not in (None, *SUITES):
         raise ValueError(f"Invalid suite={suite!r}; valid choices: None, {', '.join(repr(s) for s in SUITES)}")
@@ -83,4 +109,6 @@ def list_tasks(suite: str | None = None) -> list[str]:
         ids += list(TASKS)
     if suite in (None, "robosuite"):
         ids += list(RS_TASKS)
+    if suite == "toy":
+        ids += list(TOY_TASKS)
     return ids

@@ -105,3 +105,29 @@ _RS_TASKS: tuple[RobosuiteTaskSpec, ...] = (
 )
 
 RS_TASKS: dict[str, RobosuiteTaskSpec] = {spec.env_id: spec for spec in _RS_TASKS}
+
+
+@dataclass(frozen=True)
+class ToyTaskSpec:
+    """One simulator-free toy task (``c2f_envs.toy``): registered, planned and recorded like the suites' tasks.
+
+    :param env_id: the Gymnasium id
+    :param entry_point: ``"module:Class"`` of the env
+    :param max_episode_steps: time limit of the registered env
+    :param planner: ``"module:Class"`` of its scripted planner (``None``: no scripted demos)
+    """
+
+    env_id: str
+    entry_point: str
+    max_episode_steps: int
+    planner: str | None
+
+
+FINE_REACH_ID = "C2F/FineReach-v0"
+PRECISION_ID = "C2F/Precision-v0"
+_TOY_TASKS: tuple[ToyTaskSpec, ...] = (
+    ToyTaskSpec(FINE_REACH_ID, "c2f_envs.toy:FineReachEnv", 50, "c2f_envs.toy:FineReachPlanner"),
+    ToyTaskSpec(PRECISION_ID, "c2f_envs.toy:PrecisionEnv", 1, None),
+)
+
+TOY_TASKS: dict[str, ToyTaskSpec] = {spec.env_id: spec for spec in _TOY_TASKS}

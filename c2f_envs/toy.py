@@ -25,13 +25,18 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from c2f_envs.registration import register_task
+from c2f_envs.tasks import FINE_REACH_ID, PRECISION_ID
 from c2f_episodes import Episode
 
-#: The Gymnasium id of :class:`FineReachEnv`.
-FINE_REACH_ID = "C2F/FineReach-v0"
-#: The Gymnasium id of :class:`PrecisionEnv`.
-PRECISION_ID = "C2F/Precision-v0"
+__all__ = [
+    "FINE_REACH_ID",
+    "PRECISION_ID",
+    "FineReachEnv",
+    "FineReachPlanner",
+    "PrecisionEnv",
+    "fine_reach_demos",
+    "precision_demos",
+]
 
 
 class FineReachEnv(gym.Env):
@@ -137,24 +142,12 @@ class FineReachPlanner:
 def fine_reach_demos(n_episodes: int, seed: int = 0, **env_kwargs: Any) -> list[Episode]:
     """Successful scripted episodes of ``C2F/FineReach-v0`` (Minari layout), reset seeds ``seed``, ``seed + 1``, ...
 
-    Observations are single frames whatever ``frame_stack`` says (the replay buffer stacks them).
+    :func:`c2f_envs.generate_demos` on the toy task (its planner is :class:`FineReachPlanner`). Observations
+    are single frames whatever ``frame_stack`` says (the replay buffer stacks them).
     """
-    from c2f_envs.demos import record_episode
+    from c2f_envs.demos import generate_demos
 
-    env_kwargs.pop("frame_stack", None)
-    env = gym.make(FINE_REACH_ID, **env_kwargs)
-    assert isinstance(env.unwrapped, FineReachEnv) and env.spec is not None
-    planner = FineReachPlanner(env.unwrapped, int(env.spec.max_episode_steps or 50))
-    episodes: list[Episode] = []
-    ep_seed = seed
-    while len(episodes) < n_episodes:
-        actions = planner.plan(ep_seed)
-        if actions is not None:
-            episodes.append(record_episode(env, ep_seed, actions))
-        ep_seed += 1
-    planner.close()
-    env.close()
-    return episodes
+    return generate_demos(FINE_REACH_ID, n_episodes, seed=seed, **env_kwargs)
 
 
 class PrecisionEnv(gym.Env):
@@ -209,12 +202,3 @@ def precision_demos(n_episodes: int, seed: int = 0, **env_kwargs: Any) -> list[E
         episodes.append(record_episode(env, ep_seed, base.expert_action()[None]))
     env.close()
     return episodes
-
-
-def register_toy_envs() -> None:
-    """Register the toy tasks (idempotent); like every ``C2F/*`` id they take ``frame_stack=K``."""
-    register_task(FINE_REACH_ID, "c2f_envs.toy:FineReachEnv", max_episode_steps=50)
-    register_task(PRECISION_ID, "c2f_envs.toy:PrecisionEnv", max_episode_steps=1)
-
-
-register_toy_envs()

@@ -23,10 +23,6 @@ from sb3_c2f.common.demos import Episode
 
 
 def make_demos(env_id: str, n_episodes: int, seed: int) -> list[Episode]:
-    if env_id.startswith("C2F/FineReach"):
-        from c2f_envs.toy import fine_reach_demos
-
-        return fine_reach_demos(n_episodes, seed=seed)
     import c2f_envs
 
     return c2f_envs.generate_demos(env_id, n_episodes, seed=seed)
@@ -66,7 +62,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--tensorboard-log", default=None)
     args = parser.parse_args(argv)
 
-    import c2f_envs.toy  # noqa: F401  (registers C2F/FineReach-v0)
+    import c2f_envs  # noqa: F401  (registers the C2F/* tasks, C2F/FineReach-v0 included)
 
     start = time.perf_counter()
     demos = make_demos(args.env, args.demos, args.seed)

@@ -116,8 +116,7 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit("usage: python -m sb3_c2f.zoo {train,enjoy} --algo cqn --env ENV_ID [zoo options]")
     command, rest = argv[0], argv[1:]
     register_zoo_algos()
-    import c2f_envs  # noqa: F401  (task registration)
-    import c2f_envs.toy  # noqa: F401
+    import c2f_envs  # noqa: F401  (task registration, the toy tasks included)
 
     algo = _option(rest, "--algo") or "cqn"
     env_id = _option(rest, "--env")

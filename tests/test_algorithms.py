@@ -156,7 +156,9 @@ HAS_CXX = any(shutil.which(c) for c in ("g++", "clang++", "c++"))
 
 
 @pytest.mark.skipif(not HAS_CXX, reason="torch.compile needs a C++ compiler")
-@pytest.mark.parametrize("algo", ALGOS)
+# The compile mechanism (C2FPolicy) is shared: CQN's run checks it by default; ARSQ's own act graph (35-60 s of
+# compiling on a cold cache) is checked by the slow run.
+@pytest.mark.parametrize("algo", [CQN, pytest.param(ARSQ, marks=pytest.mark.slow)], ids=["CQN", "ARSQ"])
 def test_compiled_acting_matches_eager(algo, tmp_path):
     model = algo("MlpPolicy", "C2F/FineReach-v0", **tiny(policy_kwargs={"net_arch": [16], "compile_acting": True}))
     with th.no_grad():  # away from the all-bins-tie of zero-initialised heads

@@ -153,3 +153,25 @@ def test_minari_round_trip(tmp_path, monkeypatch):
         np.testing.assert_allclose(a["actions"], b["actions"])
         np.testing.assert_allclose(a["observations"], b["observations"])
         assert b["terminations"][-1]
+
+
+def test_the_toy_tasks_are_a_suite_like_the_others():
+    import c2f_envs
+    from c2f_envs.registration import planner_entry_point, suite_of
+
+    assert c2f_envs.list_tasks("toy") == ["C2F/FineReach-v0", "C2F/Precision-v0"]
+    assert "C2F/FineReach-v0" not in c2f_envs.list_tasks()  # the benchmark suites only
+    assert [suite_of(t) for t in ("C2F/MW-reach-v3", "C2F/RS-Lift-v0", "C2F/FineReach-v0", "Pendulum-v1")] == [
+        "metaworld",
+        "robosuite",
+        "toy",
+        None,
+    ]
+    # Its demos come from generate_demos and its planner, as for every suite.
+    assert planner_entry_point("C2F/FineReach-v0") == "c2f_envs.toy:FineReachPlanner"
+    ours, generated = toy.fine_reach_demos(3, seed=5), c2f_envs.generate_demos("C2F/FineReach-v0", 3, seed=5)
+    for a, b in zip(ours, generated, strict=True):
+        assert a["seed"] == b["seed"] and np.array_equal(a["actions"], b["actions"])
+        assert b["infos"]["is_success"][-1]
+    with pytest.raises(ValueError, match="Unknown env id 'C2F/Precision-v0'.*the toy C2F/FineReach-v0"):
+        c2f_envs.generate_demos("C2F/Precision-v0", 1)

@@ -37,7 +37,7 @@ import numpy as np
 from gymnasium import spaces
 
 from c2f_envs.demos import hold_action, record_episode
-from c2f_envs.toy import FINE_REACH_ID
+from c2f_envs.tasks import FINE_REACH_ID
 from c2f_episodes import Episode
 
 QUALITIES = ("expert", "noisy", "mixed", "replay")
@@ -141,9 +141,9 @@ class ActionPerturbation:
 
 def check_task(env_id: str) -> None:
     """Raise a ``ValueError`` unless ``env_id`` has a scripted expert (a suite task or the toy task)."""
-    from c2f_envs.registration import list_tasks
+    from c2f_envs.registration import planner_entry_point
 
-    if env_id != TOY_TASK and env_id not in list_tasks():
+    if planner_entry_point(env_id) is None:
         raise ValueError(
             f"Unknown env id {env_id!r}: datasets exist for the suite's tasks (c2f_envs.list_tasks(), e.g. "
             f"'C2F/MW-drawer-open-v3') and {TOY_TASK!r}"
@@ -156,10 +156,6 @@ def check_quality(quality: str) -> None:
 
 
 def _expert_episodes(env_id: str, n_episodes: int, seed: int, make_kwargs: dict[str, Any]) -> list[Episode]:
-    if env_id == TOY_TASK:
-        from c2f_envs.toy import fine_reach_demos
-
-        return fine_reach_demos(n_episodes, seed=seed, **make_kwargs)
     from c2f_envs.demos import generate_demos
 
     return generate_demos(env_id, n_episodes, seed=seed, **make_kwargs)

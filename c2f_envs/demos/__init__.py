@@ -216,17 +216,22 @@ def _time_limit(env: gym.Env) -> int:
 
 def _planner(env_id: str, base: Any, limit: int) -> Any:
     """The scripted planner of ``env_id``'s suite (each has ``plan(seed)``, ``rollout(seed, perturb)``, ``close()``)."""
-    from c2f_envs.tasks import RS_TASKS
+    import importlib
 
-    if env_id in RS_TASKS:
-        from c2f_envs.demos.robosuite import RobosuitePlanner
+    from c2f_envs.registration import planner_entry_point
 
-        return RobosuitePlanner(base, limit)
-    from c2f_envs.toy import FINE_REACH_ID, FineReachPlanner
+    entry_point = planner_entry_point(env_id)
+    if entry_point is None:
+        raise ValueError(f"{env_id!r} has no scripted planner: {_known_ids()}")
+    module, name = entry_point.split(":")
+    return getattr(importlib.import_module(module), name)(base, limit)
 
-    if env_id == FINE_REACH_ID:
-        return FineReachPlanner(base, limit)
-    return ScriptedPlanner(base, limit)
+
+def _known_ids() -> str:
+    from c2f_envs.registration import list_tasks, planner_entry_point
+
+    toy = [t for t in list_tasks("toy") if planner_entry_point(t) is not None]
+    return f"scripted demos exist for {', '.join(list_tasks())} and the toy {', '.join(toy)}"
 
 
 def generate_demos(
@@ -243,7 +248,7 @@ def generate_demos(
     are tried in turn and failed episodes are skipped, up to ``max_attempts`` (default
     ``2 * n_episodes + 10``) tries.
 
-    :param env_id: a registered id, see :func:`c2f_envs.list_tasks`.
+    :param env_id: a task with a scripted planner: :func:`c2f_envs.list_tasks`, or the toy ``C2F/FineReach-v0``.
     :param n_episodes: number of successful episodes to return.
     :param seed: first reset seed.
     :param max_attempts: bound on the number of episodes tried.
@@ -254,10 +259,10 @@ def generate_demos(
     :return: the episodes, each a dict in the Minari layout with its reset ``seed``.
     :raises DemoGenerationError: when fewer than ``n_episodes`` succeed within ``max_attempts``.
     """
-    from c2f_envs.registration import list_tasks
+    from c2f_envs.registration import planner_entry_point
 
-    if env_id not in list_tasks():
-        raise ValueError(f"Unknown env id {env_id!r}; registered ids: {', '.join(list_tasks())}")
+    if planner_entry_point(env_id) is None:
+        raise ValueError(f"Unknown env id {env_id!r}; {_known_ids()}")
     if n_episodes < 0:
         raise ValueError(f"n_episodes must be >= 0, got {n_episodes}")
     attempts = 2 * n_episodes + 10 if max_attempts is None else int(max_attempts)
@@ -284,7 +289,8 @@ def generate_demos(
         env.close()
     if len(episodes) < n_episodes:
         raise DemoGenerationError(
-            f"{env_id} ({base.control}): only {len(episodes)} of {tried} scripted episodes succeeded "
+            f"{env_id} ({getattr(base, 'control', 'toy')}): only {len(episodes)} of {tried} scripted episodes "
+            "succeeded "
             f"(seeds {seed}..{seed + tried - 1}), {n_episodes} requested; raise max_attempts or try another seed"
         )
     return episodes

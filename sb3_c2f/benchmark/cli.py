@@ -36,7 +36,6 @@ DEFAULT_SEEDS = (0,)
 DEFAULT_STEPS = 3000
 DEFAULT_DEMOS = 10
 DEFAULT_OUT = "runs/bench"
-TOY_TASKS = ("C2F/FineReach-v0",)
 
 
 def available_cores() -> int:
@@ -104,13 +103,14 @@ def _fail(message: str) -> SystemExit:
 
 def check_tasks(tasks: Sequence[str]) -> None:
     import c2f_envs
+    from c2f_envs.registration import planner_entry_point
 
-    known = [*c2f_envs.list_tasks(), *TOY_TASKS]
-    unknown = [t for t in tasks if t not in known]
+    unknown = [t for t in tasks if planner_entry_point(t) is None]
     if unknown:
+        toy = [t for t in c2f_envs.list_tasks("toy") if planner_entry_point(t) is not None]
         raise _fail(
             f"unknown task(s) {unknown}: the benchmark needs tasks with scripted demos, i.e. "
-            f"{', '.join(TOY_TASKS)} or one of c2f_envs.list_tasks(), e.g. C2F/MW-drawer-open-v3"
+            f"{', '.join(toy)} or one of c2f_envs.list_tasks(), e.g. C2F/MW-drawer-open-v3"
         )
     if any(t.startswith(c2f_envs.ID_PREFIX) for t in tasks) and importlib.util.find_spec("metaworld") is None:
         raise _fail("Meta-World tasks need the envs extra: pip install 'sb3-c2f[envs]'")
@@ -126,10 +126,6 @@ def check_extras(backend: str) -> None:
 
 def make_demos(env_id: str, n: int) -> list[Any]:
     """The task's scripted demos, reset seeds 0, 1, ... (the same for every algorithm and seed)."""
-    if env_id in TOY_TASKS:
-        from c2f_envs.toy import fine_reach_demos
-
-        return fine_reach_demos(n, seed=0)
     import c2f_envs
 
     return c2f_envs.generate_demos(env_id, n, seed=0)

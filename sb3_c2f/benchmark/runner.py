@@ -505,8 +505,7 @@ def _demo_rows(model: Any) -> int:
 
 
 def _register_envs() -> None:
-    import c2f_envs  # noqa: F401  (registers the C2F/* tasks)
-    import c2f_envs.toy  # noqa: F401
+    import c2f_envs  # noqa: F401  (registers the C2F/* tasks, the toy ones included)
 
 
 def execute(spec: RunSpec) -> dict[str, Any]:
