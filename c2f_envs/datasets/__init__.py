@@ -166,13 +166,14 @@ def _perturbed_episodes(
 ) -> list[Episode]:
     """One episode per reset seed: the expert's closed-loop rollout through an :class:`ActionPerturbation`."""
     from c2f_envs.demos import _planner, _time_limit
+    from c2f_envs.registration import suite_of
 
     env = gym.make(env_id, **make_kwargs)
     base: Any = env.unwrapped
     assert isinstance(env.action_space, spaces.Box)
     planner = _planner(env_id, base, _time_limit(env))
     settings = noise_settings(env_id)
-    gripper = env_id != TOY_TASK
+    gripper = suite_of(env_id) != "toy"  # the toy tasks have no gripper dimension
     try:
         episodes = []
         for episode_seed, prob in zip(seeds, random_probs, strict=True):
