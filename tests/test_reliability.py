@@ -589,7 +589,7 @@ def test_files_of_another_version_or_env_are_refused(tmp_path, monkeypatch):
     with pytest.raises(ValueError, match="was built for the observation_space Box"):
         wider.load_replay_buffer(tmp_path / "buffer.pkl")
     # Another package version.
-    for module in ("off_policy", "buffers"):
+    for module in ("persistence", "buffers"):  # where the stamps are written
         monkeypatch.setattr(f"sb3_c2f.common.{module}.package_version", lambda: "0.0.1")
     model.save(tmp_path / "old.zip")
     model.save_replay_buffer(tmp_path / "old.pkl")

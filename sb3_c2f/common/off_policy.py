@@ -1,22 +1,17 @@
-"""Base class of the coarse-to-fine algorithms: demonstrations, pretraining, analysis and safe saving.
+"""Base class of the coarse-to-fine algorithms: the training template, demonstrations, pretraining, analysis.
 
 CQN and ARSQ differ only in their networks and losses; everything around them
 (demo loading and validation, the demo-augmented buffer, warm-up quantisation,
-``pretrain``, ``q_value``, atomic save, the non-finite loss check, version and env stamps of
-saved files, the count of simulator faults) lives here.
+``pretrain``, ``q_value``, the non-finite loss check, the count of simulator faults) lives here.
+Saving and loading (atomic files, version and env stamps) are :class:`sb3_c2f.common.persistence.SafeSaving`'s,
+the class this one extends.
 """
 
 from __future__ import annotations
 
-import contextvars
-import io
-import json
 import math
-import pathlib
 import warnings
-import zipfile
 from abc import abstractmethod
-from collections.abc import Iterable
 from typing import Any, TypeVar
 
 import numpy as np
@@ -26,11 +21,8 @@ from stable_baselines3.common.base_class import maybe_make_env
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import ActionNoise
-from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
-from stable_baselines3.common.save_util import load_from_pkl, open_path, save_to_pkl
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import configure_logger
-from stable_baselines3.common.vec_env import VecEnv
 from tqdm.auto import tqdm
 
 from sb3_c2f.common.buffers import (
@@ -50,21 +42,16 @@ from sb3_c2f.common.demos import (
     validate_episode,
 )
 from sb3_c2f.common.networks import augment_observations
+from sb3_c2f.common.persistence import SafeSaving, env_id_of, is_loading
 from sb3_c2f.common.policies import C2FPolicy, check_policy_space
 from sb3_c2f.common.precision import check_mixed_precision, use_bf16
 from sb3_c2f.common.utils import (
     CHECK_FINITE_MODES,
-    atomic_write,
-    check_saved_version,
     describe_non_finite,
     import_env_suite,
-    package_version,
 )
 
 SelfC2F = TypeVar("SelfC2F", bound="C2FOffPolicyAlgorithm")
-#: Set while :meth:`C2FOffPolicyAlgorithm.load` rebuilds a model: its new (empty) buffer then only warns when it
-#: would not fit in memory, so that a model loaded for inference, or before load_replay_buffer, still loads.
-_LOADING: contextvars.ContextVar[bool] = contextvars.ContextVar("sb3_c2f_loading", default=False)
 
 
 def check_action_space(space: spaces.Space) -> None:
@@ -102,57 +89,7 @@ class NonFiniteLossError(FloatingPointError):
         self.last_checkpoint = last_checkpoint
 
 
-def env_id_of(env: Any) -> str | None:
-    """The Gymnasium id of an env or of the envs of a VecEnv (None when unregistered or mixed)."""
-    if env is None:
-        return None
-    try:
-        specs = env.get_attr("spec") if isinstance(env, VecEnv) else [env.spec]
-    except Exception:  # an env without a spec attribute
-        return None
-    ids = {getattr(spec, "id", None) for spec in specs}
-    found = ids.pop() if len(ids) == 1 else None
-    return found if isinstance(found, str) else None
-
-
-def read_model_stamps(path: str | pathlib.Path | io.BufferedIOBase) -> dict[str, Any]:
-    """The ``sb3_c2f_version`` and ``env_id`` a saved model holds (missing keys: not stamped).
-
-    Only the archive's small ``data`` entry is read, not the parameters.
-
-    :raises ValueError: when the file is not a complete model archive
-    """
-    if isinstance(path, io.BufferedIOBase):
-        start = path.tell()
-        try:
-            data = _read_data_entry(path, "the model file object")
-        finally:
-            path.seek(start)
-    else:
-        file = open_path(path, "r", verbose=0, suffix="zip")
-        try:
-            data = _read_data_entry(file, str(path))
-        finally:
-            file.close()
-    return {key: data.get(key) for key in ("sb3_c2f_version", "env_id") if key in data}
-
-
-def _read_data_entry(file: Any, name: str) -> dict[str, Any]:
-    try:
-        with zipfile.ZipFile(file) as archive:
-            if "data" not in archive.namelist():
-                return {}
-            data = json.loads(archive.read("data"))
-    except (zipfile.BadZipFile, EOFError, json.JSONDecodeError) as exc:
-        raise ValueError(
-            f"{name} is not a complete model file ({type(exc).__name__}: {exc}); it may have been cut off while it "
-            "was written. sb3-c2f writes models atomically, so the previous save of the same path is intact: load "
-            "that one (or the last checkpoint)."
-        ) from exc
-    return data if isinstance(data, dict) else {}
-
-
-class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
+class C2FOffPolicyAlgorithm(SafeSaving):
     """Off-policy algorithm with coarse-to-fine actions and a demo-augmented replay buffer.
 
     The arguments shared by CQN and ARSQ are declared here once, with their one default. A setting whose
@@ -342,7 +279,7 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
                 **self.replay_buffer_kwargs,
             }
         lenient = (
-            _LOADING.get()
+            is_loading()
             and issubclass(self.replay_buffer_class, DemoReplayBuffer)
             and "memory_check" not in self.replay_buffer_kwargs
         )
@@ -368,14 +305,8 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         """Expose the policy's networks as attributes (each algorithm names its own)."""
 
     def _excluded_save_params(self) -> list[str]:
-        # Run-time state: where this process saved, and the bookkeeping of a train() call.
-        run_time = ["last_checkpoint", "_update_number", "_finite_flags"]
-        return [*super()._excluded_save_params(), "demonstrations", *run_time]
-
-    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
-        """SB3's ``set_env``; the model then belongs to the new env's task (stamped into later saves)."""
-        super().set_env(env, force_reset)
-        self.env_id = env_id_of(self.env) or getattr(self, "env_id", None)
+        # Run-time state: the bookkeeping of a train() call.
+        return [*super()._excluded_save_params(), "demonstrations", "_update_number", "_finite_flags"]
 
     def add_demonstrations(self, demonstrations: DemoSource, as_demos: bool | str = "successes") -> int:
         """Check episodes against the env's spaces and add them to the replay buffer.
@@ -667,103 +598,6 @@ class C2FOffPolicyAlgorithm(OffPolicyAlgorithm):
         with th.no_grad():
             q = self.policy.q_value(obs_tensor, scaled)
         return q.cpu().numpy().reshape(-1)
-
-    # --- saving ---------------------------------------------------------------------------------
-    def save(
-        self,
-        path: str | pathlib.Path | io.BufferedIOBase,
-        exclude: Iterable[str] | None = None,
-        include: Iterable[str] | None = None,
-    ) -> None:
-        """SB3's ``save``, written atomically when ``path`` is a file name, stamped with the package version
-        and the env id (:meth:`load` checks both)."""
-        self.sb3_c2f_version = package_version()
-        if isinstance(path, io.BufferedIOBase):
-            super().save(path, exclude, include)
-        else:
-            final = atomic_write(path, "zip", lambda f: OffPolicyAlgorithm.save(self, f, exclude, include))
-            self.last_checkpoint = str(final)
-
-    @classmethod
-    def load(  # type: ignore[override]
-        cls: type[SelfC2F],
-        path: str | pathlib.Path | io.BufferedIOBase,
-        env: GymEnv | None = None,
-        device: th.device | str = "auto",
-        custom_objects: dict[str, Any] | None = None,
-        print_system_info: bool = False,
-        force_reset: bool = True,
-        **kwargs: Any,
-    ) -> SelfC2F:
-        """SB3's ``load``, refusing with a clear error a file of another sb3-c2f version or an env of another task.
-
-        To move a model to another task on purpose, load it without ``env`` and call ``set_env``.
-        """
-        stamps = read_model_stamps(path)
-        name = "the model file object" if isinstance(path, io.BufferedIOBase) else f"The model file {path}"
-        check_saved_version(stamps.get("sb3_c2f_version"), name)
-        saved_env, given_env = stamps.get("env_id"), env_id_of(env)
-        if env is not None and saved_env is not None and given_env is not None and saved_env != given_env:
-            raise ValueError(
-                f"{name} holds a model of {saved_env!r}, but the env given is {given_env!r}. Pass an env of the "
-                f"task it was trained on; to move it to {given_env!r} on purpose, load it without env and call "
-                "model.set_env(env)."
-            )
-        token = _LOADING.set(True)
-        try:
-            model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
-        except ValueError as exc:
-            if "spaces do not match" not in str(exc):
-                raise
-            raise ValueError(
-                f"{name} holds a model of {saved_env or 'another env'} whose spaces differ from the env given: {exc}. "
-                "Pass the env (and wrappers, e.g. frame_stack) the model was trained with."
-            ) from exc
-        finally:
-            _LOADING.reset(token)
-        if not isinstance(path, io.BufferedIOBase):
-            file = pathlib.Path(path)
-            # SB3 reads "model" as "model.zip" when only the latter exists.
-            model.last_checkpoint = str(file if file.exists() or file.suffix else file.with_suffix(".zip"))
-        return model
-
-    def save_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
-        """Pickle the replay buffer (online and demo stores), atomically when ``path`` is a file name.
-
-        A :class:`DemoReplayBuffer` is stamped with the package version and the env id
-        (:meth:`load_replay_buffer` checks both).
-        """
-        if isinstance(self.replay_buffer, DemoReplayBuffer):
-            self.replay_buffer.env_id = self.env_id
-        if isinstance(path, io.BufferedIOBase):
-            save_to_pkl(path, self.replay_buffer, self.verbose)
-        else:
-            atomic_write(path, "pkl", lambda f: save_to_pkl(f, self.replay_buffer, self.verbose))
-
-    def load_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True) -> None:
-        """SB3's ``load_replay_buffer``; a :class:`DemoReplayBuffer` of another version, env or spaces is refused.
-
-        :raises ValueError: naming what differs
-        """
-        buffer = load_from_pkl(path, self.verbose)  # the buffer's __setstate__ checks the version
-        if not isinstance(buffer, DemoReplayBuffer):
-            super().load_replay_buffer(path, truncate_last_traj)
-            return
-        saved_env = getattr(buffer, "env_id", None)
-        if saved_env is not None and self.env_id is not None and saved_env != self.env_id:
-            raise ValueError(
-                f"The replay buffer {path} holds transitions of {saved_env!r}, this model learns {self.env_id!r}: "
-                "load the buffer saved with this model's task"
-            )
-        for name in ("observation_space", "action_space"):
-            saved, own = getattr(buffer, name), getattr(self, name)
-            if saved != own:
-                raise ValueError(
-                    f"The replay buffer {path} was built for the {name} {saved}, this model has {own}: load the buffer "
-                    "saved with this model (same env, wrappers and frame_stack)"
-                )
-        self.replay_buffer = buffer
-        buffer.device = self.device
 
     # --- simulator faults -------------------------------------------------------------------------
     def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
