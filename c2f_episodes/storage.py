@@ -150,7 +150,9 @@ def load_episodes(path: str | os.PathLike) -> list[Episode]:
         raise FileNotFoundError(f"No demonstration file at {path}")
     with np.load(path, allow_pickle=False) as data:
         if "n_episodes" not in data:
-            raise ValueError(f"{path} is not a demonstration file written by sb3_c2f.common.demos.save_episodes")
+            raise ValueError(
+                f"{path} is not a demonstration file written by c2f_episodes.save_episodes (sb3_c2f.save_episodes)"
+            )
         episodes: list[dict[str, Any]] = [{} for _ in range(int(data["n_episodes"]))]
         for name in data.files:
             if not name.startswith("ep"):
