@@ -112,3 +112,8 @@ def list_tasks(suite: str | None = None) -> list[str]:
     if suite == "toy":
         ids += list(TOY_TASKS)
     return ids
+
+
+def toy_tasks_with_demos() -> list[str]:
+    """The toy tasks that have a scripted planner (``generate_demos`` serves them beside :func:`list_tasks`)."""
+    return [t for t in list_tasks("toy") if planner_entry_point(t) is not None]

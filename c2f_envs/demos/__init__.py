@@ -228,10 +228,9 @@ def _planner(env_id: str, base: Any, limit: int) -> Any:
 
 
 def _known_ids() -> str:
-    from c2f_envs.registration import list_tasks, planner_entry_point
+    from c2f_envs.registration import list_tasks, toy_tasks_with_demos
 
-    toy = [t for t in list_tasks("toy") if planner_entry_point(t) is not None]
-    return f"scripted demos exist for {', '.join(list_tasks())} and the toy {', '.join(toy)}"
+    return f"scripted demos exist for {', '.join(list_tasks())} and the toy {', '.join(toy_tasks_with_demos())}"
 
 
 def generate_demos(

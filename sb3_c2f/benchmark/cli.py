@@ -103,14 +103,13 @@ def _fail(message: str) -> SystemExit:
 
 def check_tasks(tasks: Sequence[str]) -> None:
     import c2f_envs
-    from c2f_envs.registration import planner_entry_point
+    from c2f_envs.registration import planner_entry_point, toy_tasks_with_demos
 
     unknown = [t for t in tasks if planner_entry_point(t) is None]
     if unknown:
-        toy = [t for t in c2f_envs.list_tasks("toy") if planner_entry_point(t) is not None]
         raise _fail(
             f"unknown task(s) {unknown}: the benchmark needs tasks with scripted demos, i.e. "
-            f"{', '.join(toy)} or one of c2f_envs.list_tasks(), e.g. C2F/MW-drawer-open-v3"
+            f"{', '.join(toy_tasks_with_demos())} or one of c2f_envs.list_tasks(), e.g. C2F/MW-drawer-open-v3"
         )
     if any(t.startswith(c2f_envs.ID_PREFIX) for t in tasks) and importlib.util.find_spec("metaworld") is None:
         raise _fail("Meta-World tasks need the envs extra: pip install 'sb3-c2f[envs]'")
