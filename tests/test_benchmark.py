@@ -390,7 +390,7 @@ def test_every_task_has_a_valid_config_entry(algo):
         assert kwargs["buffer_size"] <= 1001
         if not algos.ALGOS[algo].takes_demos:
             assert issubclass(kwargs["replay_buffer_class"], DemoReplayBuffer)
-            assert kwargs["replay_buffer_kwargs"]["demo_batch_size"] * 2 == kwargs["batch_size"]  # 50/50
+            assert "demo_fraction" not in kwargs["replay_buffer_kwargs"]  # the buffer's default 0.5: 50/50
 
 
 def test_zoo_configs_are_package_data():
@@ -424,7 +424,7 @@ def test_baselines_train_on_demo_buffer_batches(algo, tmp_path):
     model.save_replay_buffer(tmp_path / "buffer.pkl")
     loaded = algos.load_model(algo, tmp_path / "model.zip", gym.make(TASK), device="cpu")
     loaded.load_replay_buffer(tmp_path / "buffer.pkl")
-    assert type(loaded.replay_buffer) is algos.BaselineDemoReplayBuffer
+    assert type(loaded.replay_buffer) is DemoReplayBuffer
     assert loaded.replay_buffer.n_demo_rows == model.replay_buffer.n_demo_rows
     loaded.learn(10, reset_num_timesteps=False)
     assert loaded.num_timesteps == 50

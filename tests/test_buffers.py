@@ -14,7 +14,8 @@ from stable_baselines3.common.buffers import BaseBuffer, DictReplayBuffer, Repla
 from stable_baselines3.common.vec_env import DummyVecEnv, VecTransposeImage
 
 from c2f_envs.frame_stack import FrameStack
-from sb3_c2f.common.buffers import DemoDictReplayBuffer, DemoReplayBuffer, RowWeights, env_frame_stack
+from sb3_c2f.common.buffers import DemoDictReplayBuffer, DemoReplayBuffer, env_frame_stack
+from sb3_c2f.common.stores import RowWeights
 
 OBS = spaces.Box(-np.inf, np.inf, shape=(1,), dtype=np.float32)
 ACT = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
@@ -57,7 +58,7 @@ def add_steps(buf, rewards, dones, timeouts=None, successes=None, start=0):
 # --- n-step returns and the two stores ---------------------------------------------------------------
 def test_n_step_returns_against_hand_computation():
     gamma = 0.9
-    buf = make_buffer(n_steps=3, gamma=gamma, demo_batch_size=0)
+    buf = make_buffer(n_steps=3, gamma=gamma, demo_fraction=0)
     # Episode A: 4 steps ending in a termination; episode B: 2 steps ending in a time-limit truncation.
     add_steps(buf, [1, 2, 3, 4], [False, False, False, True])
     add_steps(buf, [5, 6], [False, True], timeouts=[False, True], start=10)
@@ -74,7 +75,7 @@ def test_n_step_returns_against_hand_computation():
 
 
 def test_sample_fields_and_discounts():
-    buf = make_buffer(n_steps=2, gamma=0.5, demo_batch_size=0)
+    buf = make_buffer(n_steps=2, gamma=0.5, demo_fraction=0)
     add_steps(buf, [1, 1, 1], [False, False, True])
     batch = buf.sample(64)
     obs = batch.observations.numpy().ravel()
@@ -94,7 +95,7 @@ def test_sample_fields_and_discounts():
 
 
 def test_multi_env_transitions_follow_their_own_episode():
-    buf = make_buffer(n_envs=2, n_steps=2, gamma=1.0, demo_batch_size=0)
+    buf = make_buffer(n_envs=2, n_steps=2, gamma=1.0, demo_fraction=0)
     for t in range(3):
         buf.add(
             np.array([[t], [100 + t]], dtype=np.float32),
@@ -110,11 +111,11 @@ def test_multi_env_transitions_follow_their_own_episode():
 
 
 def test_demo_store_survives_wrap_around():
-    buf = make_buffer(size=10, demo_batch_size=4)
+    buf = make_buffer(size=10, demo_fraction=0.5)
     buf.add_episodes([episode(5, start=1000.0)])
     add_steps(buf, [0.0] * 50, [False] * 50)
     assert buf.online.full and buf.n_demo_rows == 5
-    batch = buf.sample(4)
+    batch = buf.sample(8)
     demo_obs = batch.observations[batch.is_demo].numpy().ravel()
     assert len(demo_obs) == 4 and (demo_obs >= 1000).all()
     # The demo rows were overwritten in the online store, not in the demo store.
@@ -122,7 +123,7 @@ def test_demo_store_survives_wrap_around():
 
 
 def test_overwritten_rows_are_unlinked():
-    buf = make_buffer(size=4, n_steps=3, gamma=1.0, demo_batch_size=0)
+    buf = make_buffer(size=4, n_steps=3, gamma=1.0, demo_fraction=0)
     add_steps(buf, [1.0] * 6, [False] * 6)  # one long episode wrapping a 4-row store
     # Row 1 (obs 5) is the newest; its successor would be row 2, which holds the older obs 2.
     _, last, steps = buf.online.n_step_indices(np.array([1]), 3, 1.0)
@@ -130,20 +131,30 @@ def test_overwritten_rows_are_unlinked():
 
 
 def test_fifty_fifty_batches_and_empty_stores():
-    buf = make_buffer(demo_batch_size=8)
+    buf = make_buffer(demo_fraction=0.5)
     with pytest.raises(RuntimeError, match="no transitions"):
-        buf.sample(8)
-    buf.add_episodes([episode(5)])
-    batch = buf.sample(8)
-    # The demos also sit in the online store, flagged: every row of both halves carries BC.
-    assert len(batch.is_demo) == 16 and bool(batch.is_demo.all())
-    only_demos = make_buffer(demo_batch_size=8)
+        buf.sample(16)
+    buf.add_episodes([episode(5, start=100.0)])
+    add_steps(buf, [0.0] * 5, [False] * 5)  # unflagged online rows (obs < 100)
+    batch = buf.sample(16)
+    # Exactly 16 rows, as SB3's buffers return: 8 online rows, then 8 from the demo store.
+    obs = batch.observations.numpy().ravel()
+    assert len(obs) == 16 and (obs[8:] >= 100).all() and bool(batch.is_demo[8:].all())
+    # The demos also sit in the online store, flagged: every flagged row carries BC, wherever it was drawn.
+    assert batch.is_demo.numpy().tolist() == (obs >= 100).tolist()
+    # round(n * demo_fraction) demo rows for any n.
+    for n, k_demo in ((7, 4), (3, 2)):  # round(n * demo_fraction) demo rows, last
+        obs = buf.sample(n).observations.numpy().ravel()
+        assert len(obs) == n and (obs[n - k_demo :] >= 100).all()
+    only_demos = make_buffer(demo_fraction=0.5)
     only_demos.demos.add_episode(**_fields(episode(5)), is_demo=True)
-    batch = only_demos.sample(8)
+    batch = only_demos.sample(16)
     assert len(batch.is_demo) == 16 and bool(batch.is_demo.all())
-    only_online = make_buffer(demo_batch_size=8)
+    only_online = make_buffer(demo_fraction=0.5)
     add_steps(only_online, [0.0] * 5, [False] * 5)
-    assert len(only_online.sample(8).is_demo) == 8
+    assert len(only_online.sample(16).is_demo) == 16
+    with pytest.raises(ValueError, match=r"demo_fraction must lie in \[0, 1\]"):
+        make_buffer(demo_fraction=1.5)
 
 
 def _fields(ep):
@@ -153,7 +164,7 @@ def _fields(ep):
 
 # --- demo flags (issue 8, item 6) ---------------------------------------------------------------------
 def test_demo_flags_on_every_stored_row():
-    buf = make_buffer(demo_batch_size=64)
+    buf = make_buffer(demo_fraction=0.2)
     buf.add_episodes([episode(3, start=100.0)])  # a demo: flagged in both stores
     buf.add_episodes([episode(4, start=200.0)], as_demos=False)  # offline data: not flagged
     buf.add_episodes([episode(2, start=300.0, success=False)])  # a failed "demo": online only, not flagged
@@ -166,7 +177,7 @@ def test_demo_flags_on_every_stored_row():
     )
     assert buf.n_demo_rows == 5 and buf.demos.is_demo[:5].all() and buf.n_relabelled == 1
     # sample() returns the stored flag of every row, in both halves; the online half comes first.
-    batch = buf.sample(256)
+    batch = buf.sample(320)  # 256 online rows, 64 demo rows
     obs, is_demo = batch.observations.numpy().ravel(), batch.is_demo.numpy()
     assert is_demo.tolist() == [flags[o] for o in obs[:256]] + [True] * 64
     assert 0 < is_demo[:256].sum() < 256
@@ -174,7 +185,7 @@ def test_demo_flags_on_every_stored_row():
 
 def test_as_demos_all_makes_every_episode_bc_data_and_successes_keeps_todays_rows():
     def stored(as_demos):
-        buf = make_buffer(demo_batch_size=8)
+        buf = make_buffer(demo_fraction=0.5)
         n = buf.add_episodes([episode(3, start=100.0), episode(2, start=300.0, success=False)], as_demos=as_demos)
         online = buf.online.observations[: buf.size()].ravel().tolist()
         flags = buf.online.is_demo[: buf.size()].tolist()
@@ -197,7 +208,7 @@ def test_as_demos_all_makes_every_episode_bc_data_and_successes_keeps_todays_row
 @pytest.mark.parametrize(("sampling", "short_share"), [("episode", 0.5), ("transition", 0.2)])
 def test_episode_and_transition_sampling(sampling, short_share):
     np.random.seed(0)
-    buf = make_buffer(demo_batch_size=0, sampling=sampling)
+    buf = make_buffer(demo_fraction=0, sampling=sampling)
     buf.add_episodes([episode(2, start=0.0), episode(8, start=100.0)], as_demos=False)
     obs = np.concatenate([buf.sample(1000).observations.numpy().ravel() for _ in range(20)])
     share = float((obs < 100).mean())
@@ -208,7 +219,7 @@ def test_episode_and_transition_sampling(sampling, short_share):
 
 
 def test_episode_weights_in_progress_and_overwritten():
-    buf = make_buffer(size=10, demo_batch_size=0)
+    buf = make_buffer(size=10, demo_fraction=0)
     add_steps(buf, [0.0] * 8, [False] * 7 + [True], start=0)  # episode A: 8 rows
     add_steps(buf, [0.0] * 4, [False] * 4, start=100)  # episode B in progress: 4 rows, 2 of A overwritten
     # Each row weighs 1 / (its episode's length as written): A keeps 6 of its 8 rows (mass 0.75),
@@ -260,15 +271,21 @@ def test_invalid_arguments():
 
 # --- the buffer contract -------------------------------------------------------------------------------
 def test_sb3_buffer_contract():
-    buf = make_buffer(size=6, n_envs=1, demo_batch_size=2)
-    # A real BaseBuffer, and a ReplayBuffer for SB3's isinstance checks (load_replay_buffer).
-    assert isinstance(buf, BaseBuffer) and isinstance(buf, ReplayBuffer) and issubclass(DemoReplayBuffer, ReplayBuffer)
+    buf = make_buffer(size=6, n_envs=1, demo_fraction=0.5)
+    # A ReplayBuffer by inheritance (SB3's isinstance checks, load_replay_buffer), not by registration.
+    assert ReplayBuffer in DemoReplayBuffer.__mro__ and BaseBuffer in DemoReplayBuffer.__mro__
     dict_space = spaces.Dict({"a": OBS})
-    assert isinstance(DemoDictReplayBuffer(4, dict_space, ACT), DictReplayBuffer)
+    assert DictReplayBuffer in type(DemoDictReplayBuffer(4, dict_space, ACT)).__mro__
     assert buf.buffer_size == 6 and buf.obs_shape == (1,) and buf.handle_timeout_termination
-    add_steps(buf, [0.0] * 8, [False] * 8)
-    # SB3's ring counters are the online store's.
+    add_steps(buf, [0.0] * 8, [False] * 7 + [True], timeouts=[False] * 7 + [True])
+    # SB3's ring counters are the online store's (rows), and read-only.
     assert (buf.pos, buf.full, buf.size()) == (2, True, 6)
+    with pytest.raises(AttributeError, match="read-only"):
+        buf.pos = 0
+    # ReplayBuffer's arrays are the online store's rows.
+    assert buf.observations.ravel().tolist() == [6.0, 7.0, 2.0, 3.0, 4.0, 5.0]
+    assert buf.rewards.shape == (6,) and buf.actions.shape == (6, 1)
+    assert buf.dones.tolist() == [0, 1, 0, 0, 0, 0] and buf.timeouts.tolist() == [0, 1, 0, 0, 0, 0]
     batch = buf._get_samples(np.array([0, 1]))
     assert batch.observations.ravel().tolist() == [6.0, 7.0] and not batch.is_demo.any()
     buf.add_episodes([episode(2, start=50.0)])
@@ -277,7 +294,7 @@ def test_sb3_buffer_contract():
 
 
 def test_n_envs_change_ends_the_episodes_in_progress():
-    buf = make_buffer(n_envs=1, demo_batch_size=0, n_steps=2, gamma=1.0)
+    buf = make_buffer(n_envs=1, demo_fraction=0, n_steps=2, gamma=1.0)
     add_steps(buf, [1.0, 1.0], [False, False])
     # What C2FOffPolicyAlgorithm._setup_learn does when a loaded buffer meets a model with more envs.
     buf.n_envs = 2
@@ -299,7 +316,7 @@ def test_n_envs_change_ends_the_episodes_in_progress():
 
 
 def test_pickle_round_trip_keeps_every_field():
-    buf = make_buffer(size=20, n_envs=1, demo_batch_size=4, n_steps=2, sampling="episode")
+    buf = make_buffer(size=20, n_envs=1, demo_fraction=0.2, n_steps=2, sampling="episode")
     buf.add_episodes([episode(3, start=100.0)])
     add_steps(buf, [0, 0, 1], [False, False, True], successes=[False, False, True])
     add_steps(buf, [0, 0], [False, False], start=10)  # an episode in progress
@@ -307,14 +324,14 @@ def test_pickle_round_trip_keeps_every_field():
     loaded = pickle.loads(pickle.dumps(buf))
     for store, other in ((buf.online, loaded.online), (buf.demos, loaded.demos)):
         for name, value in vars(store).items():
-            if name == "weights":  # rebuilt from ep_len when loaded
+            if name == "weights":
                 np.testing.assert_allclose(value.weights, other.weights.weights)
                 np.testing.assert_allclose(value.sums, other.weights.sums)
             elif isinstance(value, np.ndarray):
                 np.testing.assert_array_equal(value, getattr(other, name), err_msg=name)
             else:
                 assert value == getattr(other, name), name
-    for name in ("n_relabelled", "frame_stack", "sampling", "n_steps", "gamma", "demo_batch_size", "pos", "full"):
+    for name in ("n_relabelled", "frame_stack", "sampling", "n_steps", "gamma", "demo_fraction", "pos", "full"):
         assert getattr(buf, name) == getattr(loaded, name)
     np.testing.assert_array_equal(buf._last_row, loaded._last_row)
     assert buf._episode_rows == loaded._episode_rows
@@ -336,10 +353,10 @@ def test_dict_buffer():
             "state": spaces.Box(-1, 1, shape=(2,), dtype=np.float32),
         }
     )
-    buf = DemoDictReplayBuffer(20, space, ACT, device="cpu", demo_batch_size=2)
+    buf = DemoDictReplayBuffer(20, space, ACT, device="cpu", demo_fraction=0.5)
     obs = {"image": np.full((1, 3, 8, 8), 7, dtype=np.uint8), "state": np.zeros((1, 2), dtype=np.float32)}
     buf.add(obs, obs, np.zeros((1, 1)), np.zeros(1), np.array([True]), [{"is_success": True}])
-    batch = buf.sample(2)
+    batch = buf.sample(4)
     assert batch.observations["image"].dtype.is_floating_point is False
     assert batch.observations["image"].shape == (4, 3, 8, 8) and batch.is_demo.sum() == 4
     with pytest.raises(ValueError, match="Dict observation space"):
@@ -473,7 +490,7 @@ def test_overwritten_history_is_never_sampled(dict_obs):
     venv = counter_venv(k, dict_obs)
     cls = DemoDictReplayBuffer if dict_obs else DemoReplayBuffer
     buf = cls(13, venv.observation_space, ACT, device="cpu", n_envs=2, n_steps=n_steps, gamma=0.5,
-              frame_stack=k, demo_batch_size=0)  # fmt: skip
+              frame_stack=k, demo_fraction=0)  # fmt: skip
     lost_seen = []
 
     def check(records):
@@ -506,19 +523,19 @@ def test_add_episodes_takes_single_frames_or_stacks():
     frames = np.arange(10, dtype=np.float32).reshape(5, 2)
     stacks = np.stack([np.concatenate([frames[max(t - j, 0)] for j in (2, 1, 0)]) for t in range(5)])
     ep = {**episode(4), "observations": frames}
-    single = DemoReplayBuffer(20, space, ACT, frame_stack=3, demo_batch_size=0)
-    stacked = DemoReplayBuffer(20, space, ACT, frame_stack=3, demo_batch_size=0)
+    single = DemoReplayBuffer(20, space, ACT, frame_stack=3, demo_fraction=0)
+    stacked = DemoReplayBuffer(20, space, ACT, frame_stack=3, demo_fraction=0)
     single.add_episodes([ep])
     stacked.add_episodes([{**ep, "observations": stacks}])
     for buf in (single, stacked):
         batch = buf._get_samples(np.arange(4))
         np.testing.assert_array_equal(batch.observations.numpy(), stacks[:4])
         np.testing.assert_array_equal(batch.next_observations.numpy(), stacks[1:])
-    with pytest.raises(ValueError, match=r"observations have shape \(4,\) per step.*single frames \(2,\).*\(6,\)"):
+    with pytest.raises(ValueError, match=r"observations have shape \(4,\) per step.*\(6,\).*\(2,\)"):
         single.add_episodes([{**ep, "observations": np.zeros((5, 4), dtype=np.float32)}])
     dict_buf = DemoDictReplayBuffer(20, spaces.Dict({"cam": spaces.Box(0, 255, (6, 9, 9), np.uint8)}), ACT,
                                     frame_stack=2)  # fmt: skip
-    with pytest.raises(ValueError, match=r"key 'cam' have shape \(9, 9, 3\).*\(3, 9, 9\).*\(6, 9, 9\)"):
+    with pytest.raises(ValueError, match=r"key 'cam' have shape \(9, 9, 3\).*\(6, 9, 9\).*\(3, 9, 9\)"):
         dict_buf.add_episodes([{**ep, "observations": {"cam": np.zeros((5, 9, 9, 3), dtype=np.uint8)}}])
 
 
@@ -529,14 +546,12 @@ def test_sb3_algorithms_learn_with_the_buffer(algo, tmp_path):
     import stable_baselines3
 
     cls = getattr(stable_baselines3, algo, None) or getattr(sb3_contrib, algo)
-    # TQC and CrossQ need batches of exactly batch_size rows: no demo half on top (the benchmark's
-    # BaselineDemoReplayBuffer splits batch_size instead).
-    demo_batch_size = 4 if algo in ("SAC", "TD3") else 0
+    # Batches of exactly batch_size rows (TQC and CrossQ assume it), half of them from the demo store.
     model = cls(
         "MlpPolicy",
         "Pendulum-v1",
         replay_buffer_class=DemoReplayBuffer,
-        replay_buffer_kwargs={"demo_batch_size": demo_batch_size, "n_steps": 2},
+        replay_buffer_kwargs={"n_steps": 2},
         learning_starts=10,
         batch_size=8,
         policy_kwargs={"net_arch": [16, 16]},
@@ -546,7 +561,7 @@ def test_sb3_algorithms_learn_with_the_buffer(algo, tmp_path):
     model.learn(30)
     batch = model.replay_buffer.sample(8)
     assert batch._fields == ("observations", "actions", "next_observations", "dones", "rewards", "discounts", "is_demo")
-    assert len(batch.is_demo) == 8 + demo_batch_size and bool(batch.is_demo[8:].all())
+    assert len(batch.is_demo) == 8 and bool(batch.is_demo[4:].all())
     if algo == "SAC":
         model.save_replay_buffer(tmp_path / "buffer.pkl")
         fresh = cls("MlpPolicy", "Pendulum-v1", replay_buffer_class=DemoReplayBuffer, learning_starts=10, batch_size=8)

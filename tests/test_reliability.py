@@ -34,8 +34,8 @@ from sb3_c2f import ARSQ, CQN, DemoReplayBuffer, save_episodes
 from sb3_c2f.benchmark import algos
 from sb3_c2f.benchmark.runner import RunSpec, _Run, check_checkpoint, read_json
 from sb3_c2f.common import utils
-from sb3_c2f.common.buffers import RowWeights, TransitionStore, _layouts
 from sb3_c2f.common.off_policy import NonFiniteLossError
+from sb3_c2f.common.stores import RowWeights, TransitionStore, frame_layouts
 from sb3_c2f.common.utils import atomic_write
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -621,7 +621,7 @@ def test_files_of_another_version_or_env_are_refused(tmp_path, monkeypatch):
 def test_a_buffer_larger_than_memory_fails_at_construction_naming_the_bytes(monkeypatch, tmp_path):
     image = spaces.Box(0, 255, (3, 84, 84), np.uint8)
     act = spaces.Box(-1, 1, (7,), np.float32)
-    layouts = _layouts(image, 1)
+    layouts = frame_layouts(image, 1)
     per_row = TransitionStore.planned_nbytes(1000, layouts, 7) / 1000
     available = utils.available_memory()
     assert available is not None
@@ -630,7 +630,7 @@ def test_a_buffer_larger_than_memory_fails_at_construction_naming_the_bytes(monk
     with pytest.raises(MemoryError, match=rf"needs {need:,} bytes .* only [\d,]+ bytes .* memory_check='warn'"):
         DemoReplayBuffer(rows, image, act, device="cpu")
     # "warn" keeps the former behaviour, "off" says nothing (memory made scarce so that both build small).
-    monkeypatch.setattr("sb3_c2f.common.buffers.available_memory", lambda: 1000)
+    monkeypatch.setattr("sb3_c2f.common.stores.available_memory", lambda: 1000)
     with pytest.warns(UserWarning, match="needs 4,"):
         DemoReplayBuffer(50, image, act, device="cpu", memory_check="warn")
     with warnings.catch_warnings():
@@ -643,7 +643,7 @@ def test_a_buffer_larger_than_memory_fails_at_construction_naming_the_bytes(monk
     monkeypatch.undo()
     model = CQN("MlpPolicy", TASK, **tiny())
     model.save(tmp_path / "model.zip")
-    monkeypatch.setattr("sb3_c2f.common.buffers.available_memory", lambda: 1000)
+    monkeypatch.setattr("sb3_c2f.common.stores.available_memory", lambda: 1000)
     with pytest.raises(MemoryError, match="needs"):
         CQN("MlpPolicy", TASK, **tiny())
     with pytest.warns(UserWarning, match="needs"):
@@ -659,7 +659,7 @@ def test_a_buffer_larger_than_memory_fails_at_construction_naming_the_bytes(monk
 def test_default_state_buffer_is_small():
     """CI and the tests build 1,000,000-row state buffers (the default): the check must pass them."""
     state = spaces.Box(-1, 1, (47,), np.float32)
-    need = 2 * TransitionStore.planned_nbytes(1_000_000, _layouts(state, 1), 8)
+    need = 2 * TransitionStore.planned_nbytes(1_000_000, frame_layouts(state, 1), 8)
     assert need < 1.0e9  # ~0.9 GB (committed only as rows are written)
     model = CQN("MlpPolicy", TASK, policy_kwargs={"net_arch": [8]})
     assert model.replay_buffer.online.capacity == 1_000_000

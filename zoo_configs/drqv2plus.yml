@@ -3,7 +3,7 @@
 # (101 atoms), exploration std 0.01, AdamW lr 1e-4 with weight decay 0.1, tau 0.01, 1-step returns (the authors'
 # cfgs/config_rlbench_drqv2plus.yaml). One change for this CPU: 256 x 256 MLPs (theirs: 1024), the width every
 # algorithm of the benchmark's configs has. The benchmark runner gives it the scripted demos through
-# sb3_c2f.benchmark.algos.BaselineDemoReplayBuffer (50/50 batches of 128 + 128 rows, relabelling of successful
+# sb3_c2f.DemoReplayBuffer (50/50 batches of 128 + 128 rows, relabelling of successful
 # episodes, demo rows flagged for the BC term) and demo action scaling on the Meta-World and robosuite tasks.
 default: &default
   policy: "MlpPolicy"

@@ -2,9 +2,9 @@
 # (python -m sb3_c2f.benchmark --algos td3 ...; see docs/benchmark.md). The file is a plain zoo config:
 #   python -m rl_zoo3.train --algo td3 --env C2F/MW-drawer-open-v3 --gym-packages c2f_envs -conf zoo_configs/td3.yml
 # trains it without demos. The benchmark runner gives it the scripted demos through
-# sb3_c2f.benchmark.algos.BaselineDemoReplayBuffer (a DemoReplayBuffer, as replay_buffer_class): batches of
-# batch_size rows, demo_batch_size of them demos (default: half, RLPD's 50/50 batches: 128 + 128 as for
-# CQN), n_steps 1. Runner-only keys, if set here: demo_batch_size,
+# sb3_c2f.DemoReplayBuffer (as replay_buffer_class, unmodified): batches of batch_size rows,
+# round(batch_size * demo_fraction) of them demos (default 0.5, RLPD's 50/50 batches: 128 + 128 as for
+# CQN), n_steps 1. Runner-only keys, if set here: demo_fraction,
 # demo_buffer_size, n_steps, relabel_successes, demo_action_scaling (sb3_c2f.zoo reads the last one too;
 # it is on for the Meta-World tasks, as for CQN/ARSQ, so that every algorithm acts in the same action space).
 # learning_starts 0 as for CQN/ARSQ: the demos fill half of every batch from the first update.

@@ -1,7 +1,7 @@
 # rl-zoo3-format hyperparameters of TD3+BC (sb3_c2f.baselines.TD3BC; Fujimoto and Gu 2021): TD3 whose actor loss
 # adds the MSE to the demo actions on the demo rows of each batch, with the Q term scaled by alpha / mean|Q|
 # (alpha 2.5, the paper's). Everything else is zoo_configs/td3.yml's, entry by entry: the benchmark runner gives
-# it the scripted demos through sb3_c2f.benchmark.algos.BaselineDemoReplayBuffer (50/50 batches; the demo rows
+# it the scripted demos through sb3_c2f.DemoReplayBuffer (50/50 batches; the demo rows
 # carry is_demo, which the BC term reads), demo action scaling on the Meta-World and robosuite tasks.
 default: &default
   policy: "MlpPolicy"

@@ -8,7 +8,7 @@ Learning", NeurIPS 2021 (https://arxiv.org/abs/2106.06860). The actor loss is
 
 The BC term is on the rows the replay buffer flags as demos only (``is_demo`` of
 :class:`~sb3_c2f.common.buffers.DemoReplayBuffer` samples), so it needs a demo buffer: the benchmark
-runner gives it ``BaselineDemoReplayBuffer`` with the scripted demos in its demo store, as it does for
+runner gives it a ``DemoReplayBuffer`` with the scripted demos in its demo store, as it does for
 SAC and TD3. The critic update is TD3's (clipped double Q, target policy smoothing, n-step
 ``discounts`` when the buffer has them).
 """

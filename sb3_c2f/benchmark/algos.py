@@ -6,14 +6,13 @@ Every algorithm sees the same scripted episodes:
   ``bc`` (:class:`sb3_c2f.baselines.BC`) and ``cbc`` (:class:`sb3_c2f.baselines.CBC`, CQN's BC loss
   alone) too, and learn from them offline only (``offline_updates``).
 - ``sac``, ``td3`` (stable-baselines3), ``tqc`` and ``crossq`` (sb3-contrib) get
-  :class:`BaselineDemoReplayBuffer` (a :class:`~sb3_c2f.common.buffers.DemoReplayBuffer`;
-  ``BaselineDemoDictReplayBuffer`` for Dict observations) as their ``replay_buffer_class``; its
-  demo store is filled with the episodes before training (observations through
-  :func:`~sb3_c2f.common.demos.match_observations`, actions scaled to ``[-1, 1]`` with
-  ``policy.scale_action``). A batch of the algorithm's ``batch_size`` rows holds
-  ``demo_batch_size`` demo rows (default: half, the 50/50 batches of RLPD) and online rows for the
-  rest. The baselines' losses are unchanged: they read ``rewards``, ``dones`` and ``discounts``
-  (n-step returns when ``n_steps > 1``) and ignore ``is_demo``; ``td3bc`` and ``drqv2plus``
+  :class:`~sb3_c2f.common.buffers.DemoReplayBuffer` (``DemoDictReplayBuffer`` for Dict observations)
+  as their ``replay_buffer_class``, unmodified; its demo store is filled with the episodes before
+  training (observations through :func:`~sb3_c2f.common.demos.match_observations`, actions scaled to
+  ``[-1, 1]`` with ``policy.scale_action``). A batch of the algorithm's ``batch_size`` rows holds
+  ``round(batch_size * demo_fraction)`` demo rows (the buffer's default 0.5: the 50/50 batches of
+  RLPD) and online rows for the rest. The baselines' losses are unchanged: they read ``rewards``,
+  ``dones`` and ``discounts`` (n-step returns when ``n_steps > 1``) and ignore ``is_demo``; ``td3bc`` and ``drqv2plus``
   (:class:`sb3_c2f.baselines.TD3BC`, :class:`sb3_c2f.baselines.DrQV2Plus`) read it for their BC terms.
 
 Hyperparameters come from ``zoo_configs/<algo>.yml`` (rl-zoo3 format). Keys that are not
@@ -24,8 +23,8 @@ arguments of the algorithm:
   ``noise_type``/``noise_std`` (TD3), schedules such as ``lin_3e-4``;
 - ``demo_action_scaling: true``: wrap the env with ``DemoActionScaling.from_demos(env, demos,
   keep_dims=(-1,))`` and pass the demos in its units (CQN paper, appendix B);
-- for the baselines, ``demo_batch_size`` (default ``batch_size // 2``), ``demo_buffer_size``,
-  ``n_steps`` and ``relabel_successes`` go to the demo buffer.
+- for the baselines, ``demo_fraction``, ``demo_buffer_size``, ``n_steps`` and ``relabel_successes``
+  go to the demo buffer (its defaults where a config leaves them out).
 """
 
 from __future__ import annotations
@@ -51,30 +50,6 @@ from sb3_c2f.common.buffers import DemoDictReplayBuffer, DemoReplayBuffer
 from sb3_c2f.common.demos import Episode, check_actions, episode_length, match_observations
 from sb3_c2f.common.wrappers import DemoActionScaling
 from sb3_c2f.zoo import config_dir
-
-
-class BaselineDemoReplayBuffer(DemoReplayBuffer):
-    """:class:`DemoReplayBuffer` whose ``sample(batch_size)`` returns ``batch_size`` rows in all.
-
-    The demo buffer adds ``demo_batch_size`` demo rows to ``batch_size`` online rows; SB3-style
-    ``train()`` code may assume that a batch has exactly ``batch_size`` rows (TQC reshapes its
-    quantiles with it, CrossQ splits its joint forward pass with it), so the online part is
-    ``batch_size - demo_batch_size`` here.
-    """
-
-    def sample(self, batch_size: int, env: Any = None) -> Any:
-        if self.n_demo_rows == 0 or self.demo_batch_size == 0:
-            return super().sample(batch_size, env)
-        if self.demo_batch_size >= batch_size:
-            raise ValueError(
-                f"demo_batch_size ({self.demo_batch_size}) must be smaller than the algorithm's batch_size "
-                f"({batch_size}), which counts online and demo rows together"
-            )
-        return super().sample(batch_size - self.demo_batch_size, env)
-
-
-class BaselineDemoDictReplayBuffer(BaselineDemoReplayBuffer, DemoDictReplayBuffer):  # type: ignore[misc]
-    """:class:`BaselineDemoReplayBuffer` for Dict observation spaces."""
 
 
 @dataclass(frozen=True)
@@ -120,7 +95,7 @@ ALGOS: dict[str, AlgoInfo] = {
 _ZOO_KEYS = {"n_timesteps", "policy", "n_envs", "env_kwargs", "noise_type", "noise_std", "demo_action_scaling"}
 _UNSUPPORTED_ZOO_KEYS = {"normalize", "frame_stack", "env_wrapper", "vec_env_wrapper", "callback", "monitor_kwargs"}
 #: Demo-buffer settings that the baselines' configs may set (CQN/ARSQ take them as arguments).
-_BUFFER_KEYS = ("demo_batch_size", "demo_buffer_size", "n_steps", "relabel_successes")
+_BUFFER_KEYS = ("demo_fraction", "demo_buffer_size", "n_steps", "relabel_successes")
 
 
 def check_algos(names: Sequence[str]) -> None:
@@ -283,11 +258,9 @@ def model_kwargs(
         kwargs["action_noise"] = noise_cls(mean=np.zeros(dim), sigma=sigma)
     if not ALGOS[algo].takes_demos:
         buffer_kwargs = {k: kwargs.pop(k) for k in _BUFFER_KEYS if k in kwargs}
-        batch_size = kwargs.get("batch_size", params["batch_size"].default)
-        buffer_kwargs.setdefault("demo_batch_size", batch_size // 2)
         buffer_kwargs["gamma"] = kwargs.get("gamma", params["gamma"].default)
         kwargs["replay_buffer_class"] = (
-            BaselineDemoDictReplayBuffer if isinstance(observation_space, spaces.Dict) else BaselineDemoReplayBuffer
+            DemoDictReplayBuffer if isinstance(observation_space, spaces.Dict) else DemoReplayBuffer
         )
         kwargs["replay_buffer_kwargs"] = {**buffer_kwargs, **(kwargs.get("replay_buffer_kwargs") or {})}
     unknown = sorted(set(kwargs) - set(params))

@@ -59,11 +59,14 @@ __all__ = [
 DemoSource = str | os.PathLike | Sequence[Episode]
 
 
-def match_observations(obs: Any, space: spaces.Space, index: int = 0, frame_stack: int = 1) -> Any:
-    """Return the episode observations in the layout of ``space``.
+def match_observations(
+    obs: Any, space: spaces.Space, index: int = 0, frame_stack: int = 1, transpose: bool = True
+) -> Any:
+    """Return the episode observations in the layout of ``space``: the one frame-layout check of episode data.
 
     Images recorded channel-last (as envs emit them) are transposed when ``space`` is the
-    channel-first space that SB3's ``VecTransposeImage`` produces. With ``frame_stack=K`` (``space``
+    channel-first space that SB3's ``VecTransposeImage`` produces (``transpose=False``: refused, as
+    :meth:`sb3_c2f.DemoReplayBuffer.add_episodes` refuses them). With ``frame_stack=K`` (``space``
     then holds ``K`` stacked frames) the episode may hold either stacks or single frames (the
     Minari layout, as ``c2f_envs`` records them); single frames stay single frames, in the layout
     of one frame of ``space`` (:class:`sb3_c2f.DemoReplayBuffer` rebuilds the stacks). Anything
@@ -77,17 +80,21 @@ def match_observations(obs: Any, space: spaces.Space, index: int = 0, frame_stac
         missing = sorted(set(space.spaces) - set(obs))
         if missing:
             raise ValueError(f"Episode {index}: demo observations lack keys {missing} of the env's Dict space")
-        return {k: _match_box(np.asarray(obs[k]), sub, index, k, frame_stack) for k, sub in space.spaces.items()}
+        return {
+            k: _match_box(np.asarray(obs[k]), sub, index, k, frame_stack, transpose) for k, sub in space.spaces.items()
+        }
     if isinstance(obs, Mapping):
         raise ValueError(f"Episode {index}: the demo has Dict observations {list(obs)}, the env has {space}")
-    return _match_box(np.asarray(obs), space, index, None, frame_stack)
+    return _match_box(np.asarray(obs), space, index, None, frame_stack, transpose)
 
 
-def _match_box(arr: np.ndarray, space: spaces.Space, index: int, key: str | None, frame_stack: int) -> np.ndarray:
+def _match_box(
+    arr: np.ndarray, space: spaces.Space, index: int, key: str | None, frame_stack: int, transpose: bool
+) -> np.ndarray:
     shape = tuple(space.shape or ())
     where = f"observation key {key!r}" if key is not None else "observations"
     targets = [shape] if frame_stack == 1 else [shape, single_frame_shape(shape, frame_stack, key)]
-    channel_first = len(shape) == 3 and channel_axis(shape) == 0
+    channel_first = transpose and len(shape) == 3 and channel_axis(shape) == 0
     for target in targets:
         if arr.shape[1:] == target:
             return arr.astype(space.dtype, copy=False)
@@ -96,7 +103,8 @@ def _match_box(arr: np.ndarray, space: spaces.Space, index: int, key: str | None
     expected = f"{shape}" if frame_stack == 1 else f"{shape} ({frame_stack} stacked frames) or {targets[1]} (one frame)"
     raise ValueError(
         f"Episode {index}: {where} have shape {arr.shape[1:]} per step but the env expects {expected}. "
-        "Record the demonstrations with the same observation settings (obs mode, cameras, image size)."
+        "Record the demonstrations with the same observation settings (obs mode, cameras, image size)"
+        + ("." if transpose else "; images go channel-first, as SB3 stores them (match_observations converts them).")
     )
 
 

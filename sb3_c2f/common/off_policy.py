@@ -268,7 +268,8 @@ class C2FOffPolicyAlgorithm(SafeSaving):
             if self.env is not None:
                 self.frame_stack = env_frame_stack(self.env)
             self.replay_buffer_kwargs = {
-                "demo_batch_size": self.demo_batch_size,
+                # batch_size online rows and demo_batch_size demo rows: train() asks for their sum.
+                "demo_fraction": self.demo_batch_size / (self.batch_size + self.demo_batch_size),
                 "demo_buffer_size": self.demo_buffer_size,
                 "n_steps": self.n_steps,
                 "gamma": self.gamma,
@@ -379,6 +380,13 @@ class C2FOffPolicyAlgorithm(SafeSaving):
         return super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
 
     # --- training -------------------------------------------------------------------------------
+    def _batch_rows(self, batch_size: int) -> int:
+        """Rows per batch: ``batch_size`` online rows, plus ``demo_batch_size`` demo rows once there are demos."""
+        buffer = self.replay_buffer
+        if isinstance(buffer, DemoReplayBuffer) and buffer.n_demo_rows > 0:
+            return batch_size + self.demo_batch_size
+        return batch_size
+
     def train(self, gradient_steps: int, batch_size: int = 256) -> None:
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
@@ -390,7 +398,7 @@ class C2FOffPolicyAlgorithm(SafeSaving):
         try:
             for done in range(gradient_steps):
                 self._update_number = self._n_updates + done + 1
-                data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+                data = self.replay_buffer.sample(self._batch_rows(batch_size), env=self._vec_normalize_env)
                 for key, value in self._update(data).items():
                     stats.setdefault(key, []).append(value)
             done = gradient_steps
