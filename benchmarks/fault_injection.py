@@ -24,9 +24,11 @@ from __future__ import annotations
 
 import argparse
 import copy
+import copyreg
 import json
 import math
 import os
+import pickle
 import platform
 import statistics
 import tempfile
@@ -51,7 +53,7 @@ import c2f_envs
 import c2f_envs.toy as toy
 from c2f_envs.registration import register_task
 from sb3_c2f import CQN, DemoReplayBuffer, save_episodes
-from sb3_c2f.benchmark.runner import RunSpec, _Run, check_checkpoint, read_json
+from sb3_c2f.benchmark.runner import RunSpec, RunState, check_checkpoint, read_json
 
 RESULTS = Path(__file__).resolve().parent / "results"
 TOY = "C2F/FineReach-v0"
@@ -97,6 +99,19 @@ class _NaNAfter(gym.Wrapper):
                 obs = obs.copy()
                 obs[0] = np.nan
         return obs, reward, terminated, truncated, info
+
+
+class _StampedPickler(pickle.Pickler):
+    """Pickles a :class:`DemoReplayBuffer` with another ``saved_by`` stamp (a file of another version)."""
+
+    def __init__(self, file: Any, version: str) -> None:
+        super().__init__(file)
+        self.version = version
+
+    def reducer_override(self, obj: Any) -> Any:
+        if isinstance(obj, DemoReplayBuffer):
+            return copyreg.__newobj__, (type(obj),), {**obj.__getstate__(), "saved_by": self.version}
+        return NotImplemented
 
 
 Attempt = Callable[[dict[str, Any]], Any]
@@ -295,17 +310,9 @@ def bad_input_cases(tmp: Path) -> list[tuple[str, Attempt]]:
                   lambda record: CQN.load(saved_model(), env=gym.make(TOY, dim=3))))  # fmt: skip
 
     def other_version_buffer(record: dict[str, Any]) -> None:
-        original = DemoReplayBuffer.__getstate__
-
-        def stamped(self: Any) -> dict[str, Any]:
-            return {**original(self), "saved_by": "0.0.1"}
-
         model = _toy_model()
-        DemoReplayBuffer.__getstate__ = stamped  # type: ignore[method-assign]
-        try:
-            model.save_replay_buffer(tmp / "old.pkl")
-        finally:
-            DemoReplayBuffer.__getstate__ = original  # type: ignore[method-assign]
+        with open(tmp / "old.pkl", "wb") as f:
+            _StampedPickler(f, "0.0.1").dump(model.replay_buffer)  # as sb3-c2f 0.0.1 would have written it
         model.load_replay_buffer(tmp / "old.pkl")
 
     cases.append(("load_replay_buffer: buffer of another sb3-c2f version", other_version_buffer))
@@ -325,7 +332,7 @@ def bad_input_cases(tmp: Path) -> list[tuple[str, Attempt]]:
     def checkpoint(change: dict[str, Any]) -> Attempt:
         def attempt(record: dict[str, Any]) -> None:
             spec = RunSpec(TOY, "cqn", 0, 100, 50, 1, 50, str(tmp / "d.npz"), str(tmp / "bench"))
-            run = _Run(spec)
+            run = RunState(spec)
             model = _toy_model()
             model.learn(20)
             run.checkpoint(model)

@@ -79,7 +79,7 @@ class RobosuiteTaskSpec:
 
     :param rs_name: the robosuite environment name (e.g. ``"Lift"``).
     :param max_episode_steps: time limit of the registered env (20 steps per second), derived from the
-        scripted expert's episode lengths (see ``benchmarks/robosuite_demo_success.py --unlimited``).
+        scripted expert's episode lengths (see ``benchmarks/envs_demo_success.py --suite robosuite --unlimited``).
     :param category: a short label grouping the task with similar RLBench tasks.
     """
 
@@ -94,7 +94,7 @@ class RobosuiteTaskSpec:
 
 
 # Episode limits: 1.5 x the longest successful scripted demo over seeds 0-49 in either control mode, rounded up
-# to a multiple of 10 (measured by `benchmarks/robosuite_demo_success.py --unlimited`; see docs/envs.md).
+# to a multiple of 10 (measured by `benchmarks/envs_demo_success.py --suite robosuite --unlimited`; see docs/envs.md).
 _RS_TASKS: tuple[RobosuiteTaskSpec, ...] = (
     RobosuiteTaskSpec("Lift", 60, "pick-and-lift"),
     RobosuiteTaskSpec("Stack", 150, "stacking"),

@@ -188,7 +188,7 @@ def test_a_run_that_dies_after_a_checkpoint_resumes_there(tmp_path, tiny_conf, m
     out = tmp_path / "bench"
     demos = save_episodes(out / "demos" / "C2F-FineReach-v0_2.npz", c2f_envs.toy.fine_reach_demos(2))
     spec = RunSpec(TASK, "sac", 0, 300, 100, 3, 100, str(demos), str(out), conf_dir=str(tiny_conf))
-    checkpoint = runner._Run.checkpoint
+    checkpoint = runner.RunState.checkpoint
 
     def die_after_the_first(self, model):
         checkpoint(self, model)
@@ -196,10 +196,10 @@ def test_a_run_that_dies_after_a_checkpoint_resumes_there(tmp_path, tiny_conf, m
 
     threads = th.get_num_threads()
     try:
-        monkeypatch.setattr(runner._Run, "checkpoint", die_after_the_first)
+        monkeypatch.setattr(runner.RunState, "checkpoint", die_after_the_first)
         died = execute(spec)
         assert died["status"] == "failed" and "the process died here" in died["error"]
-        monkeypatch.setattr(runner._Run, "checkpoint", checkpoint)
+        monkeypatch.setattr(runner.RunState, "checkpoint", checkpoint)
         state = json.loads((spec.run_dir / "checkpoint" / "latest.json").read_text())
         assert state["timesteps"] == 100
         assert execute(spec)["status"] == "finished"

@@ -32,7 +32,7 @@ import c2f_envs.toy as toy
 from c2f_envs.registration import register_task
 from sb3_c2f import ARSQ, CQN, DemoReplayBuffer, save_episodes
 from sb3_c2f.benchmark import algos
-from sb3_c2f.benchmark.runner import RunSpec, _Run, check_checkpoint, read_json
+from sb3_c2f.benchmark.runner import RunSpec, RunState, check_checkpoint, read_json
 from sb3_c2f.common import utils
 from sb3_c2f.common.off_policy import NonFiniteLossError
 from sb3_c2f.common.stores import RowWeights, TransitionStore, frame_layouts
@@ -412,7 +412,7 @@ def test_benchmark_checkpoint_round_trip(tmp_path):
     demos = toy.fine_reach_demos(2)
     model = algos.build_model("cqn", gym.make(TASK), hyper, demos, seed=0, budget=200)
     model.learn(60)
-    run = _Run(spec)
+    run = RunState(spec)
     run.checkpoint(model)
     state = read_json(run.ckpt_dir / "latest.json")
     assert state["timesteps"] == 60 and state["task"] == TASK and state["sb3_c2f_version"] == utils.package_version()

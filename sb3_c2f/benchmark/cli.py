@@ -303,13 +303,13 @@ def run_grid(specs: list[Any], args: argparse.Namespace, out: Path) -> int:
             else:
                 failed.append(f"{spec.name}: {result.get('error')} (see {spec.run_dir / 'error.txt'})")
                 progress.set_status(spec, "failed", str(result.get("error")))
-            write_reports(out, specs, reps=args.bootstrap_reps)
 
         if todo:
             if args.backend == "ray":
                 run_ray(todo, workers, threads, args.ray_address, on_done, progress.refresh)
             else:
                 run_local(todo, workers, threads, on_done, progress.refresh)
+    # The reports once per call (the bootstrap and the figures cost seconds); --report-only rewrites them at any time.
     paths = write_reports(out, specs, reps=args.bootstrap_reps)
     _print_summary(paths)
     for line in failed:

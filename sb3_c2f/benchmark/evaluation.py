@@ -16,6 +16,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_c2f.common.utils import atomic_write
 
@@ -157,3 +158,19 @@ class Stopwatch:
     @property
     def elapsed(self) -> float:
         return self.train_seconds + self.eval_seconds + self.other_seconds
+
+
+class RunCallback(BaseCallback):
+    """What a benchmark run does during ``learn``: progress after each step, evaluations and checkpoints at
+    rollout boundaries (``run``: the runner's :class:`sb3_c2f.benchmark.runner.RunState`)."""
+
+    def __init__(self, run: Any) -> None:
+        super().__init__()
+        self.run = run
+
+    def _on_step(self) -> bool:
+        self.run.write_progress(int(self.num_timesteps))
+        return True
+
+    def _on_rollout_start(self) -> None:
+        self.run.at_boundary(self.model)

@@ -186,8 +186,12 @@ def _run_lock(run_dir: Path) -> Iterator[None]:
 # --- one run -----------------------------------------------------------------------------------
 
 
-class _Run:
-    """State of a run while it learns: evaluation schedule, checkpoints, progress file."""
+class RunState:
+    """State of a run while it learns: evaluation schedule, checkpoints, progress file.
+
+    ``run_one`` drives it; ``checkpoint(model)`` writes a checkpoint as a resumed run reads it (the fault
+    tests build checkpoints with it).
+    """
 
     def __init__(self, spec: RunSpec) -> None:
         from sb3_c2f.benchmark.evaluation import EvalHistory, Stopwatch
@@ -340,12 +344,11 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
     :return: the final ``run.json`` content
     """
     import torch as th
-    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from sb3_c2f.benchmark import algos
-    from sb3_c2f.benchmark.evaluation import EvalHistory, Stopwatch
+    from sb3_c2f.benchmark.evaluation import RunCallback
     from sb3_c2f.common.demos import load_episodes
     from sb3_c2f.common.precision import hardware_info
     from sb3_c2f.common.utils import source_commit
@@ -356,7 +359,7 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
     if run_status(spec) == "finished":
         return read_json(run_dir / "run.json")
     with _run_lock(run_dir):
-        run = _Run(spec)
+        run = RunState(spec)
         demos = load_episodes(spec.demos_path)
         _register_envs()
         hyperparams, factory, demos = algos.prepare(spec.algo, spec.task, demos, spec.conf_dir)
@@ -384,23 +387,7 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
         env = DummyVecEnv([monitored(rank) for rank in range(n_envs)])
         run.eval_env = factory()
         if state is not None:
-            ckpt = run.ckpt_dir / state["dir"]
-            model = algos.load_model(spec.algo, ckpt / "model.zip", env, device=spec.device)
-            model.load_replay_buffer(ckpt / "replay_buffer.pkl")
-            # The envs restart from a reset: the episode in progress at the checkpoint is not continued.
-            getattr(model.replay_buffer, "end_episodes", lambda: None)()
-            # A new, deterministic random stream for this segment (the previous one is not restorable).
-            model.set_random_seed(spec.seed + 10_000 * run.segment)
-            run.history = EvalHistory.from_state(state["history"])
-            run.clock = Stopwatch(*state["clock"])
-            run.last_ckpt = int(state["timesteps"])
-            run.resumed = [
-                *state.get("resumed", []),
-                {"timesteps": int(state["timesteps"]), "n_demo_rows": _demo_rows(model)},
-            ]
-            if int(model.num_timesteps) != int(state["timesteps"]):
-                raise RuntimeError(f"Checkpoint {ckpt} holds a model at {model.num_timesteps} steps, expected {state}")
-            run.history.save_npz(run_dir / "evaluations.npz")
+            model = _resume(run, spec, env, state)
         else:
             model = algos.build_model(
                 spec.algo, env, hyperparams, demos, spec.seed, spec.steps, device=spec.device, bc_data=spec.bc_data
@@ -419,14 +406,6 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
             },
         )
 
-        class BenchmarkCallback(BaseCallback):
-            def _on_step(self) -> bool:
-                run.write_progress(int(self.num_timesteps))
-                return True
-
-            def _on_rollout_start(self) -> None:
-                run.at_boundary(self.model)
-
         run.clock.mark()
         n_offline = algos.offline_updates(model, spec.pretrain)
         if state is None and n_offline:
@@ -441,7 +420,7 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
         if start_t < spec.steps:
             model.learn(
                 spec.steps - start_t,
-                callback=BenchmarkCallback(),
+                callback=RunCallback(run),
                 reset_num_timesteps=state is None,
                 log_interval=10**9,
             )
@@ -475,6 +454,28 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
         env.close()
         run.eval_env.close()
         return result
+
+
+def _resume(run: RunState, spec: RunSpec, env: Any, state: dict[str, Any]) -> Any:
+    """The model, replay buffer, evaluation history and clock of the checkpoint ``state`` points at."""
+    from sb3_c2f.benchmark import algos
+    from sb3_c2f.benchmark.evaluation import EvalHistory, Stopwatch
+
+    ckpt = run.ckpt_dir / state["dir"]
+    model = algos.load_model(spec.algo, ckpt / "model.zip", env, device=spec.device)
+    model.load_replay_buffer(ckpt / "replay_buffer.pkl")
+    # The envs restart from a reset: the episode in progress at the checkpoint is not continued.
+    getattr(model.replay_buffer, "end_episodes", lambda: None)()
+    # A new, deterministic random stream for this segment (the previous one is not restorable).
+    model.set_random_seed(spec.seed + 10_000 * run.segment)
+    run.history = EvalHistory.from_state(state["history"])
+    run.clock = Stopwatch(*state["clock"])
+    run.last_ckpt = int(state["timesteps"])
+    run.resumed = [*state.get("resumed", []), {"timesteps": int(state["timesteps"]), "n_demo_rows": _demo_rows(model)}]
+    if int(model.num_timesteps) != int(state["timesteps"]):
+        raise RuntimeError(f"Checkpoint {ckpt} holds a model at {model.num_timesteps} steps, expected {state}")
+    run.history.save_npz(spec.run_dir / "evaluations.npz")
+    return model
 
 
 def _write_zoo_config(spec: RunSpec, hyperparams: dict[str, Any], factory: Any) -> None:
@@ -548,36 +549,69 @@ def _init_worker(threads: int, parent: int) -> None:
 OnDone = Callable[[RunSpec, dict[str, Any]], None]
 
 
+def schedule(
+    specs: Sequence[RunSpec],
+    workers: int,
+    submit: Callable[[RunSpec], Any],
+    wait_any: Callable[[list[Any]], list[Any]],
+    result_of: Callable[[Any], dict[str, Any]],
+    cancel: Callable[[Any], None],
+    on_done: OnDone,
+    on_tick: Callable[[], None],
+) -> None:
+    """The one scheduling loop of both backends: at most ``workers`` runs in flight, in the order of ``specs``.
+
+    :param submit: start a run, returning its handle (a future, a Ray object ref)
+    :param wait_any: the handles that have finished, after at most about a second
+    :param result_of: a finished handle's ``run.json`` result (raises if its worker died)
+    :param cancel: stop a handle still running (on an error or ``Ctrl-C``)
+    :param on_done: called with each run's result as it finishes
+    :param on_tick: called about once a second (progress display)
+    """
+    queue = list(specs)
+    running: dict[Any, RunSpec] = {}
+    try:
+        while queue or running:
+            while queue and len(running) < workers:
+                spec = queue.pop(0)
+                running[submit(spec)] = spec
+            for handle in wait_any(list(running)):
+                spec = running.pop(handle)
+                try:
+                    result = result_of(handle)
+                except Exception as exc:  # the worker died (out of memory, killed, its node lost)
+                    result = {"status": "failed", "error": f"{type(exc).__name__}: {exc}"}
+                on_done(spec, result)
+            on_tick()
+    finally:
+        for handle in running:
+            cancel(handle)
+
+
 def run_local(
     specs: Sequence[RunSpec], workers: int, threads: int, on_done: OnDone, on_tick: Callable[[], None]
 ) -> None:
-    """Run ``specs`` on a local process pool of ``workers`` processes with ``threads`` torch threads each.
-
-    :param on_done: called in this process with each run's result as it finishes
-    :param on_tick: called about once a second (progress display)
-    """
+    """Run ``specs`` on a local process pool of ``workers`` processes with ``threads`` torch threads each."""
     import multiprocessing as mp
 
     # spawn: a fresh interpreter per worker (forking a process that has used torch threads is unsafe).
     with ProcessPoolExecutor(
         workers, mp_context=mp.get_context("spawn"), initializer=_init_worker, initargs=(threads, os.getpid())
     ) as pool:
-        futures: dict[Future, RunSpec] = {pool.submit(execute, spec): spec for spec in specs}
-        pending = set(futures)
-        try:
-            while pending:
-                done, pending = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
-                for future in done:
-                    try:
-                        result = future.result()
-                    except Exception as exc:  # the worker died (out of memory, killed)
-                        result = {"status": "failed", "error": f"{type(exc).__name__}: {exc}"}
-                    on_done(futures[future], result)
-                on_tick()
-        except BaseException:
-            for future in pending:
-                future.cancel()
-            raise
+
+        def wait_any(handles: list[Future]) -> list[Future]:
+            return list(wait(handles, timeout=1.0, return_when=FIRST_COMPLETED).done)
+
+        schedule(
+            specs,
+            workers,
+            lambda spec: pool.submit(execute, spec),
+            wait_any,
+            lambda future: future.result(),
+            lambda future: future.cancel(),
+            on_done,
+            on_tick,
+        )
 
 
 def run_ray(
@@ -605,25 +639,18 @@ def run_ray(
         else:
             ray.init(address=address, log_to_driver=False)
     remote = ray.remote(num_cpus=threads)(_ray_execute)
-    queue = list(specs)
-    running: dict[Any, RunSpec] = {}
     try:
-        while queue or running:
-            while queue and len(running) < workers:
-                spec = queue.pop(0)
-                running[remote.remote(spec)] = spec
-            done, _ = ray.wait(list(running), num_returns=1, timeout=1.0)
-            for ref in done:
-                spec = running.pop(ref)
-                try:
-                    result = ray.get(ref)
-                except Exception as exc:  # the worker or its node died
-                    result = {"status": "failed", "error": f"{type(exc).__name__}: {exc}"}
-                on_done(spec, result)
-            on_tick()
+        schedule(
+            specs,
+            workers,
+            lambda spec: remote.remote(spec),
+            lambda refs: ray.wait(refs, num_returns=1, timeout=1.0)[0] if refs else [],
+            ray.get,
+            lambda ref: ray.cancel(ref, force=True),
+            on_done,
+            on_tick,
+        )
     finally:
-        for ref in running:
-            ray.cancel(ref, force=True)
         if started:
             ray.shutdown()
 
