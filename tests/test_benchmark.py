@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import inspect
 import json
 import os
 import signal
@@ -18,6 +17,7 @@ import torch as th
 import yaml
 from gymnasium import spaces
 from stable_baselines3 import SAC
+from stable_baselines3.common.logger import configure
 
 import c2f_envs
 import c2f_envs.toy  # noqa: F401
@@ -394,22 +394,59 @@ def test_every_task_has_a_valid_config_entry(algo):
 
 
 def test_zoo_configs_are_package_data():
-    # A non-editable install finds them through the package sb3_c2f.zoo_configs (setup.py maps the folder).
-    assert (ROOT / "setup.py").read_text().count('"sb3_c2f.zoo_configs": "zoo_configs"') == 1
-    assert (ROOT / "zoo_configs" / "__init__.py").exists()
-    assert (config_dir() / "sac.yml").exists()
+    # The installed package sb3_c2f.zoo_configs is the folder (setup.py maps it), as a wheel install finds it.
+    from importlib import resources
+
+    packaged = Path(str(resources.files("sb3_c2f.zoo_configs")))
+    assert packaged.resolve() == (ROOT / "zoo_configs").resolve() == config_dir().resolve()
+    assert sorted(p.name for p in packaged.glob("*.yml")) == sorted(f"{algo}.yml" for algo in algos.ALGOS)
+
+
+def critic_after_one_update(model, discount: float) -> th.Tensor:
+    """The critic's weights after one update on a fixed batch whose discounts are all ``discount``
+    (the model's networks, optimizers and update count are restored afterwards)."""
+    import copy
+
+    saved = copy.deepcopy(model.policy.state_dict())
+    optimizers = [model.actor.optimizer, model.critic.optimizer]
+    log_ent_coef = getattr(model, "log_ent_coef", None)  # SAC-style entropy temperature, outside the policy
+    if log_ent_coef is not None:
+        optimizers.append(model.ent_coef_optimizer)
+        saved_temperature = log_ent_coef.detach().clone()
+    saved_optim = [copy.deepcopy(o.state_dict()) for o in optimizers]
+    n_updates, sample = model._n_updates, model.replay_buffer.sample
+    np.random.seed(0)
+    batch = sample(8)
+    fixed = batch._replace(discounts=th.full_like(batch.discounts, discount))
+    model.replay_buffer.sample = lambda *args, **kwargs: fixed
+    if getattr(model, "_logger", None) is None:
+        model.set_logger(configure(None, [""]))
+    try:
+        th.manual_seed(0)
+        model.train(1, 8)
+        return th.cat([p.detach().flatten().clone() for p in model.critic.parameters()])
+    finally:
+        model.replay_buffer.sample = sample
+        model.policy.load_state_dict(saved)
+        for optimizer, state in zip(optimizers, saved_optim, strict=True):
+            optimizer.load_state_dict(state)
+        if log_ent_coef is not None:
+            with th.no_grad():
+                log_ent_coef.copy_(saved_temperature)
+        model._n_updates = n_updates
 
 
 @pytest.mark.parametrize("algo", ["sac", "td3", "td3bc", "drqv2plus", "rlpd", "tqc", "crossq"])
 def test_baselines_train_on_demo_buffer_batches(algo, tmp_path):
-    cls = algos.ALGOS[algo].load()
-    # SB3 2.9 baselines bootstrap with replay_data.discounts (n-step returns) when the buffer gives them.
-    assert "replay_data.discounts" in inspect.getsource(cls)
     demos = c2f_envs.fine_reach_demos(2, seed=0)
     env = gym.make(TASK)
     model = algos.build_model(algo, env, {"policy": "MlpPolicy", **TINY[algo]}, demos, seed=0, budget=40)
     assert isinstance(model.replay_buffer, DemoReplayBuffer)
     assert model.replay_buffer.n_demo_rows == algos.demo_rows(demos)
+    # SB3 2.9's baselines bootstrap with the batch's discounts (the buffer's n-step returns): the same
+    # update on the same batch but for its discounts moves the critic elsewhere.
+    after = [critic_after_one_update(model, discount) for discount in (0.99, 0.99, 0.0)]
+    assert th.equal(after[0], after[1]) and not th.equal(after[0], after[2])
     # batch_size rows in all (TQC and CrossQ assume it), half of them demos.
     batch = model.replay_buffer.sample(8)
     assert len(batch.rewards) == 8 and batch.is_demo.sum() >= 4 and batch.discounts is not None
