@@ -80,6 +80,28 @@ class DemoReplayBufferSamples(NamedTuple):
     is_demo: th.Tensor
 
 
+class _OnlineStoreField:
+    """A ``ReplayBuffer`` attribute of :class:`DemoReplayBuffer` that is its online store's, read-only.
+
+    ``BaseBuffer.__init__`` and ``reset()`` assign ``pos = 0`` and ``full = False``, the values of an empty
+    store: such an assignment passes, any other raises (the store owns its ring position and arrays).
+    """
+
+    def __init__(self, doc: str) -> None:
+        self.__doc__ = doc
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, buffer: Any, owner: type | None = None) -> Any:
+        return self if buffer is None else getattr(buffer.online, self.name)
+
+    def __set__(self, buffer: Any, value: Any) -> None:
+        built = "online" in buffer.__dict__  # before the stores exist (BaseBuffer.__init__), nothing to keep
+        if built and not (isinstance(value, int) and value == getattr(buffer.online, self.name)):
+            raise AttributeError(f"DemoReplayBuffer.{self.name} is the online store's and is read-only")
+
+
 class DemoReplayBuffer(ReplayBuffer):
     """Replay buffer with a demo store, 50/50 batches, n-step returns, demo flags and frame stacks.
 
@@ -191,49 +213,13 @@ class DemoReplayBuffer(ReplayBuffer):
         """Rows in the online store."""
         return self.online.size()
 
-    @property  # type: ignore[override]
-    def pos(self) -> int:
-        """The row the online store writes next."""
-        return self.online.pos
-
-    @pos.setter
-    def pos(self, value: int) -> None:
-        self._check_ring_assignment("pos", value, self.online.pos if "online" in self.__dict__ else value)
-
-    @property  # type: ignore[override]
-    def full(self) -> bool:
-        """Whether the online store has wrapped around."""
-        return self.online.full
-
-    @full.setter
-    def full(self, value: bool) -> None:
-        self._check_ring_assignment("full", value, self.online.full if "online" in self.__dict__ else value)
-
-    @staticmethod
-    def _check_ring_assignment(name: str, value: Any, current: Any) -> None:
-        # BaseBuffer.__init__ and reset() assign the position of an empty store; the store owns it.
-        if value != current:
-            raise AttributeError(f"DemoReplayBuffer.{name} is the online store's ring position and is read-only")
-
-    @property
-    def observations(self) -> NumpyObs:  # type: ignore[override]
-        """The online store's observations, ``[buffer_size, *frame]`` (a view)."""
-        return self.online.observations
-
-    @property
-    def next_observations(self) -> NumpyObs:  # type: ignore[override]
-        """The online store's next observations, ``[buffer_size, *frame]`` (a view)."""
-        return self.online.next_observations
-
-    @property
-    def actions(self) -> np.ndarray:  # type: ignore[override]
-        """The online store's actions, ``[buffer_size, action_dim]`` (a view)."""
-        return self.online.actions
-
-    @property
-    def rewards(self) -> np.ndarray:  # type: ignore[override]
-        """The online store's one-step rewards, ``[buffer_size]`` (a view)."""
-        return self.online.rewards
+    # SB3's ring counters and arrays are the online store's.
+    pos = _OnlineStoreField("The row the online store writes next.")
+    full = _OnlineStoreField("Whether the online store has wrapped around.")
+    observations = _OnlineStoreField("The online store's observations, ``[buffer_size, *frame]`` (a view).")
+    next_observations = _OnlineStoreField("The online store's next observations, ``[buffer_size, *frame]`` (a view).")
+    actions = _OnlineStoreField("The online store's actions, ``[buffer_size, action_dim]`` (a view).")
+    rewards = _OnlineStoreField("The online store's one-step rewards, ``[buffer_size]`` (a view).")
 
     @property
     def dones(self) -> np.ndarray:  # type: ignore[override]
