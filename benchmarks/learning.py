@@ -237,30 +237,26 @@ def main() -> None:
         write_results(path, args, [], pendulum_random(args))
         return
     todo: list[tuple[dict[str, Any], Any]] = []
-    if args.task == "finereach":
-        args.timesteps = args.timesteps or 4000
-        args.eval_episodes = args.eval_episodes or 50
-        args.demos = args.demos or 50
+    # Per task: default env steps, evaluation episodes and demos (pendulum: no demos).
+    defaults = {"finereach": (4000, 50, 50), "precision": (1500, 300, 1000), "metaworld": (6000, 25, 10)}
+    timesteps, eval_episodes, demos = defaults.get(args.task, (15000, 10, args.demos))
+    args.timesteps = args.timesteps or timesteps
+    args.eval_episodes = args.eval_episodes or eval_episodes
+    args.demos = args.demos or demos
+    by_levels = {
+        "finereach": lambda s, n: run_finereach(s, n, 5, args),
+        "precision": lambda s, n: run_precision(s, n, args),
+    }
+    if args.task in by_levels:
+        run_levels = by_levels[args.task]
         for seed in args.seeds:
             for levels in args.levels:
-                todo.append(({"seed": seed, "levels": levels}, lambda s=seed, n=levels: run_finereach(s, n, 5, args)))
-    elif args.task == "precision":
-        args.timesteps = args.timesteps or 1500
-        args.eval_episodes = args.eval_episodes or 300
-        args.demos = args.demos or 1000
-        for seed in args.seeds:
-            for levels in args.levels:
-                todo.append(({"seed": seed, "levels": levels}, lambda s=seed, n=levels: run_precision(s, n, args)))
+                todo.append(({"seed": seed, "levels": levels}, lambda s=seed, n=levels: run_levels(s, n)))
     elif args.task == "metaworld":
-        args.timesteps = args.timesteps or 6000
-        args.eval_episodes = args.eval_episodes or 25
-        args.demos = args.demos or 10
         for env_id in args.envs:
             for seed in args.seeds:
                 todo.append(({"env_id": env_id, "seed": seed}, lambda e=env_id, s=seed: run_metaworld(e, s, args)))
     else:
-        args.timesteps = args.timesteps or 15000
-        args.eval_episodes = args.eval_episodes or 10
         for seed in args.seeds:
             todo.append(({"seed": seed}, lambda s=seed: run_pendulum(s, args)))
     if args.task != "precision":

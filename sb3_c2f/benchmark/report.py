@@ -426,12 +426,7 @@ def curves_figure(runs: list[RunData]) -> Any:
                 ax.fill_between(
                     grid, np.clip(stats[:, 1], 0, 1), np.clip(stats[:, 2], 0, 1), alpha=0.2, color=colours[algo]
                 )
-        ax.set_title(task, fontsize=10)
-        ax.set_xlabel("env steps")
-        ax.set_ylabel("success rate")
-        ax.set_ylim(-0.02, 1.02)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        _style_success_axis(ax, task, "success rate")
     return fig
 
 
@@ -456,13 +451,18 @@ def aggregate_figure(runs: list[RunData], reps: int = 500) -> Any | None:
         label = f"{algo} ({n_tasks} tasks x {n_seeds} seeds)"
         ax.plot(grids[algo], iqm, marker="o", markersize=3, color=colours[algo], label=label)
         ax.fill_between(grids[algo], interval[0], interval[1], alpha=0.2, color=colours[algo])
-    ax.set_title("IQM success rate across tasks (finished runs)", fontsize=10)
+    _style_success_axis(ax, "IQM success rate across tasks (finished runs)", "IQM success rate")
+    return fig
+
+
+def _style_success_axis(ax: Any, title: str, ylabel: str) -> None:
+    """Title, labels, the [0, 1] success range, grid and legend of one panel."""
+    ax.set_title(title, fontsize=10)
     ax.set_xlabel("env steps")
-    ax.set_ylabel("IQM success rate")
+    ax.set_ylabel(ylabel)
     ax.set_ylim(-0.02, 1.02)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    return fig
 
 
 def plot_aggregate(runs: list[RunData], path: Path, reps: int = 500) -> bool:

@@ -124,7 +124,7 @@ def test_cqn_learns_from_single_frame_pixel_demos_with_frame_stack(tmp_path):
             np.testing.assert_array_equal(batch.observations[key][t], stacks[t][key][0], err_msg=f"{key} step {t}")
             np.testing.assert_array_equal(batch.next_observations[key][t], stacks[t + 1][key][0], err_msg=f"{key} {t}")
     model.learn(30)
-    assert model._n_updates > 0 and model.replay_buffer.sample(4).observations["corner"].shape == (12, 9, 32, 32)
+    assert model._n_updates > 0 and model.replay_buffer.sample(12).observations["corner"].shape == (12, 9, 32, 32)
     model.save_replay_buffer(tmp_path / "buffer.pkl")
     model.load_replay_buffer(tmp_path / "buffer.pkl")
     assert model.replay_buffer.frame_stack == 3
