@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from sb3_c2f.common.demos import Episode
@@ -44,6 +44,22 @@ def config_dir() -> Path:
     return path if path.is_dir() else CONFIG_DIR
 
 
+def read_entry(conf_file: Path, env_id: str) -> tuple[dict[str, Any], bool] | None:
+    """The hyperparameters of ``env_id`` in an rl-zoo3 config file, or its ``default`` entry when it has none.
+
+    The one reader of ``zoo_configs/`` files (the zoo CLI here, the benchmark's ``algos.load_hyperparams``).
+
+    :return: ``(entry, from_default)``, or ``None`` when the file has neither entry
+    """
+    import yaml
+
+    table = yaml.safe_load(Path(conf_file).read_text()) or {}
+    for key, from_default in ((env_id, False), ("default", True)):
+        if isinstance(table.get(key), dict):
+            return dict(table[key]), from_default
+    return None
+
+
 def scaled_config(conf_file: Path, env_id: str, demos: list[Episode], out: Path) -> tuple[Path, list[Episode]] | None:
     """Honour ``demo_action_scaling`` of ``env_id``'s entry (or ``default``) in ``conf_file``.
 
@@ -55,11 +71,10 @@ def scaled_config(conf_file: Path, env_id: str, demos: list[Episode], out: Path)
 
     from sb3_c2f.common.wrappers import DemoActionScaling
 
-    table = yaml.safe_load(conf_file.read_text()) or {}
-    entry = table.get(env_id, table.get("default"))
-    if not isinstance(entry, dict) or DEMO_ACTION_SCALING not in entry:
+    found = read_entry(conf_file, env_id)
+    if found is None or DEMO_ACTION_SCALING not in found[0]:
         return None
-    entry = dict(entry)
+    entry = found[0]
     if entry.pop(DEMO_ACTION_SCALING):
         if not demos:
             raise SystemExit(

@@ -393,6 +393,14 @@ def test_every_task_has_a_valid_config_entry(algo):
             assert "demo_fraction" not in kwargs["replay_buffer_kwargs"]  # the buffer's default 0.5: 50/50
 
 
+def test_a_baseline_config_with_cqns_demo_batch_size_is_told_to_set_demo_fraction():
+    space = spaces.Box(-1, 1, (4,), np.float32)
+    with pytest.raises(ValueError, match=r"\['demo_batch_size'\] are not arguments of SAC.*set demo_fraction"):
+        algos.model_kwargs("sac", {"batch_size": 8, "demo_batch_size": 4}, space, space, budget=100)
+    kwargs = algos.model_kwargs("sac", {"batch_size": 8, "demo_fraction": 0.25}, space, space, budget=100)
+    assert kwargs["replay_buffer_kwargs"]["demo_fraction"] == 0.25
+
+
 def test_zoo_configs_are_package_data():
     # The installed package sb3_c2f.zoo_configs is the folder (setup.py maps it), as a wheel install finds it.
     from importlib import resources

@@ -49,7 +49,7 @@ from stable_baselines3.common.utils import LinearSchedule, configure_logger
 from sb3_c2f.common.buffers import DemoDictReplayBuffer, DemoReplayBuffer
 from sb3_c2f.common.demos import Episode, check_actions, episode_length, match_observations
 from sb3_c2f.common.wrappers import DemoActionScaling
-from sb3_c2f.zoo import config_dir
+from sb3_c2f.zoo import config_dir, read_entry
 
 
 @dataclass(frozen=True)
@@ -112,13 +112,13 @@ def load_hyperparams(algo: str, env_id: str, conf_dir: str | Path | None = None)
     path = Path(conf_dir or config_dir()) / f"{algo}.yml"
     if not path.exists():
         raise FileNotFoundError(f"No hyperparameter file {path}: write one in rl-zoo3's format (see zoo_configs/)")
-    table = yaml.safe_load(path.read_text()) or {}
-    if env_id in table:
-        return dict(table[env_id])
-    if "default" in table:
+    found = read_entry(path, env_id)
+    if found is None:
+        raise KeyError(f"{path} has no entry for {env_id} and no 'default' entry; add one")
+    entry, from_default = found
+    if from_default:
         warnings.warn(f"{path} has no entry for {env_id}: using its 'default' entry")
-        return dict(table["default"])
-    raise KeyError(f"{path} has no entry for {env_id} and no 'default' entry; add one")
+    return entry
 
 
 def write_configs(
@@ -265,7 +265,10 @@ def model_kwargs(
         kwargs["replay_buffer_kwargs"] = {**buffer_kwargs, **(kwargs.get("replay_buffer_kwargs") or {})}
     unknown = sorted(set(kwargs) - set(params))
     if unknown:
-        raise ValueError(f"zoo_configs/{algo}.yml: {unknown} are not arguments of {cls.__name__} (nor zoo keys)")
+        hint = ""
+        if "demo_batch_size" in unknown and not ALGOS[algo].takes_demos:
+            hint = "; the baselines' batches hold round(batch_size * demo_fraction) demo rows: set demo_fraction"
+        raise ValueError(f"zoo_configs/{algo}.yml: {unknown} are not arguments of {cls.__name__} (nor zoo keys){hint}")
     # Memory: rows for the whole run are enough (FIFO never overwrites within the budget).
     kwargs["buffer_size"] = min(int(kwargs.get("buffer_size", params["buffer_size"].default)), budget + 1)
     return kwargs
