@@ -6,6 +6,7 @@ Importing this package does not import any simulator.
 from sb3_c2f.arsq import ARSQ
 from sb3_c2f.common.buffers import DemoDictReplayBuffer, DemoReplayBuffer
 from sb3_c2f.common.demos import load_episodes, save_episodes
+from sb3_c2f.common.loss_guard import NonFiniteLossError
 from sb3_c2f.common.wrappers import DemoActionScaling
 from sb3_c2f.cqn import CQN
 from sb3_c2f.version import __version__
@@ -16,6 +17,7 @@ __all__ = [
     "DemoActionScaling",
     "DemoDictReplayBuffer",
     "DemoReplayBuffer",
+    "NonFiniteLossError",
     "__version__",
     "load_episodes",
     "save_episodes",

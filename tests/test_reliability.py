@@ -30,11 +30,10 @@ from gymnasium import spaces
 
 import c2f_envs.toy as toy
 from c2f_envs.registration import register_task
-from sb3_c2f import ARSQ, CQN, DemoReplayBuffer, save_episodes
+from sb3_c2f import ARSQ, CQN, DemoReplayBuffer, NonFiniteLossError, save_episodes
 from sb3_c2f.benchmark import algos
 from sb3_c2f.benchmark.runner import RunSpec, RunState, check_checkpoint, read_json
 from sb3_c2f.common import utils
-from sb3_c2f.common.off_policy import NonFiniteLossError
 from sb3_c2f.common.stores import RowWeights, TransitionStore, frame_layouts
 from sb3_c2f.common.utils import atomic_write
 
@@ -320,7 +319,7 @@ def test_deferred_check_on_accelerators_keeps_the_weights_finite(monkeypatch):
         return batch
 
     model.replay_buffer.sample = poisoned  # type: ignore[method-assign]
-    monkeypatch.setattr(model, "_defers_finite_check", lambda: True)
+    monkeypatch.setattr(model._loss_guard, "deferred", True)  # as on an accelerator
     with pytest.raises(NonFiniteLossError, match=f"update {n + 2} .*gradients were zeroed on the device"):
         model.train(gradient_steps=4, batch_size=8)
     monkeypatch.undo()

@@ -9,7 +9,6 @@ the class this one extends.
 
 from __future__ import annotations
 
-import math
 import warnings
 from abc import abstractmethod
 from typing import Any, TypeVar
@@ -41,6 +40,7 @@ from sb3_c2f.common.demos import (
     resolve_demonstrations,
     validate_episode,
 )
+from sb3_c2f.common.loss_guard import LossGuard
 from sb3_c2f.common.networks import augment_observations
 from sb3_c2f.common.persistence import SafeSaving, env_id_of, is_loading
 from sb3_c2f.common.policies import C2FPolicy, check_policy_space
@@ -71,22 +71,6 @@ def check_action_space(space: spaces.Space) -> None:
 #: Loss normalisations (issue "faithful by default", item 5): ``"authors"`` as in the authors' code,
 #: ``"mean"`` this project's first version (each loss a plain mean over its terms; see each algorithm).
 LOSS_NORMALIZATIONS = ("authors", "mean")
-
-
-class NonFiniteLossError(FloatingPointError):
-    """A loss of an update was NaN or inf; training stopped before the optimizer step wrote it into the networks.
-
-    :param update: the number of the update (``_n_updates`` counting it)
-    :param terms: the loss and its terms at that update
-    :param last_checkpoint: the file the model was last saved to or loaded from (None: neither)
-    :param message: the error message
-    """
-
-    def __init__(self, update: int, terms: dict[str, float], last_checkpoint: str | None, message: str) -> None:
-        super().__init__(message)
-        self.update = update
-        self.terms = terms
-        self.last_checkpoint = last_checkpoint
 
 
 class C2FOffPolicyAlgorithm(SafeSaving):
@@ -307,7 +291,7 @@ class C2FOffPolicyAlgorithm(SafeSaving):
 
     def _excluded_save_params(self) -> list[str]:
         # Run-time state: the bookkeeping of a train() call.
-        return [*super()._excluded_save_params(), "demonstrations", "_update_number", "_finite_flags"]
+        return [*super()._excluded_save_params(), "demonstrations", "_guard"]
 
     def add_demonstrations(self, demonstrations: DemoSource, as_demos: bool | str = "successes") -> int:
         """Check episodes against the env's spaces and add them to the replay buffer.
@@ -391,23 +375,20 @@ class C2FOffPolicyAlgorithm(SafeSaving):
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
         stats: dict[str, list[th.Tensor]] = {}
-        # Flags of the updates whose finiteness is checked once per call (accelerators, see _optimize).
-        self._finite_flags: list[th.Tensor] = []
-        self._update_number: int | None = None
+        guard = self._loss_guard
+        guard.flags = []
         done = 0
         try:
             for done in range(gradient_steps):
-                self._update_number = self._n_updates + done + 1
+                guard.update = self._n_updates + done + 1
                 data = self.replay_buffer.sample(self._batch_rows(batch_size), env=self._vec_normalize_env)
                 for key, value in self._update(data).items():
                     stats.setdefault(key, []).append(value)
             done = gradient_steps
         finally:
             self._n_updates += done  # the updates made, also when one of them failed
-            self._update_number = None
-        if self._finite_flags:
-            self._check_deferred_flags(stats)
-        self._finite_flags = []
+            guard.update = None
+        guard.end_call(stats, self._n_updates, self.last_checkpoint)
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         # One .item() per statistic and call, not per update.
         for key, values in stats.items():
@@ -437,75 +418,29 @@ class C2FOffPolicyAlgorithm(SafeSaving):
         return obs, next_obs
 
     def _optimize(self, loss: th.Tensor, terms: dict[str, th.Tensor] | None = None) -> None:
-        """Backward pass and optimizer step, with optional gradient clipping, unless the loss is not finite.
-
-        The loss is a weighted sum of its terms, so it is non-finite whenever one of them is: one
-        ``isfinite`` on the detached loss is the whole check. On a CPU the result is read at once (there
-        is no device to wait for; a few microseconds) and a non-finite loss raises
-        :class:`NonFiniteLossError` before ``backward``, so the networks and the optimizer keep the state
-        of the previous update. On an accelerator, reading it would stall the device at every update:
-        the flag stays on the device, a non-finite update's gradients are zeroed there (the weights stay
-        finite; the optimizer's momentum still moves them), and :meth:`train` reads all flags of its
-        call at once and raises after the call.
+        """Backward pass and optimizer step, with optional gradient clipping, unless the loss is not finite
+        (:class:`~sb3_c2f.common.loss_guard.LossGuard`: raises :class:`NonFiniteLossError` before ``backward``
+        on a CPU; on an accelerator zeroes the update's gradients and raises at the end of the call).
 
         :param loss: the loss to minimise
         :param terms: its terms (e.g. ``critic_loss``, ``bc_loss``), named in the error
         """
         optimizer = self.policy.optimizer
-        deferred = self._defers_finite_check()
-        if not deferred and not math.isfinite(loss.detach().item()):
-            raise self._non_finite_error(self._update_number_now(), {"loss": loss, **(terms or {})})
+        self._loss_guard.before_backward(loss, terms or {}, self._n_updates, self.last_checkpoint)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
-        if deferred:
-            finite = th.isfinite(loss.detach())
-            for group in optimizer.param_groups:
-                for param in group["params"]:
-                    if param.grad is not None:
-                        param.grad.masked_fill_(~finite, 0.0)
-            if getattr(self, "_finite_flags", None) is None:
-                self._finite_flags = []
-            self._finite_flags.append(finite)
+        self._loss_guard.after_backward(loss, optimizer)
         if self.max_grad_norm is not None:
             th.nn.utils.clip_grad_norm_(optimizer.param_groups[0]["params"], self.max_grad_norm)
         optimizer.step()
 
-    def _defers_finite_check(self) -> bool:
-        """Whether the loss check waits for the end of the ``train()`` call (devices other than the CPU)."""
-        return self.device.type != "cpu"
-
-    def _update_number_now(self) -> int:
-        number = getattr(self, "_update_number", None)
-        return self._n_updates + 1 if number is None else int(number)
-
-    def _check_deferred_flags(self, stats: dict[str, list[th.Tensor]]) -> None:
-        """Raise for the first non-finite update of a :meth:`train` call checked on the device (one sync)."""
-        flags = th.stack(self._finite_flags)
-        self._finite_flags = []
-        if bool(flags.all()):
-            return
-        first = int((~flags).nonzero()[0, 0])
-        terms = {key: values[first] for key, values in stats.items() if key.endswith("loss")}
-        raise self._non_finite_error(self._n_updates - len(flags) + first + 1, terms, deferred=True)
-
-    def _non_finite_error(self, update: int, terms: dict[str, th.Tensor], deferred: bool = False) -> NonFiniteLossError:
-        values = {key: float(value.detach().float().reshape(-1)[0]) for key, value in terms.items()}
-        listed = ", ".join(f"{key}={value:.6g}" for key, value in values.items())
-        if deferred:
-            state = (
-                "its gradients were zeroed on the device, so the weights are finite but moved on with the "
-                "optimizer's momentum until the end of that train() call"
-            )
-        else:
-            state = f"nothing was written into the networks: they hold the weights after update {update - 1}"
-        checkpoint = self.last_checkpoint or "none (this model was neither saved nor loaded in this process)"
-        message = (
-            f"Non-finite loss at update {update} ({listed}); training stopped: {state}. Last checkpoint: "
-            f"{checkpoint}. Likely causes: non-finite rewards or observations (check_finite='warn' lets them into the "
-            "buffer), or a step size too large for the data (lower learning_rate, set max_grad_norm). Fix the cause, "
-            "then resume from the checkpoint (model = CQN.load(path, env); model.load_replay_buffer(...))."
-        )
-        return NonFiniteLossError(update, values, self.last_checkpoint, message)
+    @property
+    def _loss_guard(self) -> LossGuard:
+        """The loss check of this model's updates (deferred on devices other than the CPU)."""
+        guard = self.__dict__.get("_guard")
+        if guard is None:
+            guard = self.__dict__["_guard"] = LossGuard(deferred=self.device.type != "cpu")
+        return guard
 
     def learn(
         self: SelfC2F,
