@@ -35,18 +35,16 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
-import sys
 import tempfile
 import time
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch as th
+from _shared import RESULTS, run_meta, write_json
 from cost import with_setting  # benchmarks/cost.py, beside this script
 from gymnasium import spaces
 from stable_baselines3.common.logger import configure
@@ -55,8 +53,6 @@ from torch.utils.flop_counter import FlopCounterMode
 
 import c2f_envs.toy as toy
 from sb3_c2f import ARSQ, CQN
-
-RESULTS = Path(__file__).parent / "results"
 
 
 class PixelEnv(gym.Env):
@@ -246,17 +242,8 @@ def main() -> None:
         res = bench_config(name, args)
         results.append(res)
         print(json.dumps({k: v for k, v in res.items() if k != "rounds_ms"}), flush=True)
-    meta = {
-        "command": "python " + " ".join(sys.argv),
-        "args": vars(args),
-        "torch": th.__version__,
-        "threads": th.get_num_threads(),
-        "platform": platform.platform(),
-        "processor": platform.processor(),
-        "cpu_count": os.cpu_count(),
-    }
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / f"{args.out}.json").write_text(json.dumps({"meta": meta, "results": results}, indent=2))
+    meta = run_meta(args)
+    write_json(RESULTS / f"{args.out}.json", {"meta": meta, "results": results})
     lines = [
         "# ARSQ versus CQN: ms per inference and per gradient update (ARSQ paper Table 3)",
         "",

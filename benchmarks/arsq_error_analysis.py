@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -36,11 +35,11 @@ import torch as th
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
 
+from _shared import RESULTS, run_meta, write_json  # noqa: E402
 from one_step import OneStepEnv, constant_obs, error_analysis_reward, one_step_episodes, uniform_dataset  # noqa: E402
 
 from sb3_c2f import ARSQ, CQN  # noqa: E402
 
-RESULTS = Path(__file__).parent / "results"
 METHODS = ("independent", "cqn_c2f", "arsq_no_c2f", "arsq")
 
 
@@ -124,19 +123,9 @@ def main() -> None:
             "mae_std": float(mae.std()),
         }
     true_max = float(error_analysis_reward(np.array([[0.55, 0.55]]))[0])
-    meta = {
-        "command": "python " + " ".join(sys.argv),
-        "args": vars(args),
-        "torch": th.__version__,
-        "platform": platform.platform(),
-        "loadavg_end": os.getloadavg(),
-        "true_q_range_on_test": [
-            float(error_analysis_reward(uniform_dataset(error_analysis_reward, args.n_test, 10_000)[0]).min()),
-            true_max,
-        ],
-    }
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / f"{args.out}.json").write_text(json.dumps({"meta": meta, "summary": summary, "runs": rows}, indent=2))
+    test_min = float(error_analysis_reward(uniform_dataset(error_analysis_reward, args.n_test, 10_000)[0]).min())
+    meta = run_meta(args, loadavg_end=os.getloadavg(), true_q_range_on_test=[test_min, true_max])
+    write_json(RESULTS / f"{args.out}.json", {"meta": meta, "summary": summary, "runs": rows})
     labels = {
         "independent": f"Independent decomposition (CQN, 1 x {args.bins**args.levels} bins, scalar)",
         "cqn_c2f": f"CQN coarse-to-fine ({args.levels} x {args.bins}, scalar)",

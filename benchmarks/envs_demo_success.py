@@ -21,18 +21,16 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import platform
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from _shared import RESULTS, machine
 
 import c2f_envs
 
-RESULTS = Path(__file__).resolve().parent / "results"
 CONTROLS = ("joint_delta", "ee_delta")
 
 
@@ -162,8 +160,7 @@ def main() -> None:
     results: dict[str, Any] = {
         "command": command,
         "episodes": args.episodes,
-        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-        f"python {platform.python_version()}",
+        "machine": machine(),
         "date": time.strftime("%Y-%m-%d"),
         "tasks": {},
     }

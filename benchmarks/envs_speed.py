@@ -23,19 +23,17 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import time
-from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import gymnasium as gym
 import numpy as np
+from _shared import RESULTS, machine
 
 import c2f_envs
 
-RESULTS = Path(__file__).resolve().parent / "results"
 #: Per suite: result file, default steps, frames and render task, warm-up steps, pixel-step camera.
 SUITES: dict[str, dict[str, Any]] = {
     "metaworld": {"name": "envs_speed", "steps": 2000, "frames": 200, "render_task": "C2F/MW-pick-place-v3",
@@ -147,8 +145,7 @@ def main() -> None:
         command += f" --steps {args.steps}"
     results: dict[str, Any] = {
         "command": command,
-        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-        f"python {platform.python_version()}",
+        "machine": machine(),
         "mujoco_gl": os.environ.get("MUJOCO_GL"),
         "date": time.strftime("%Y-%m-%d"),
         "steps_per_second": {},

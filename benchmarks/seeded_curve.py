@@ -15,20 +15,18 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
-import subprocess
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch as th
+from _shared import RESULTS, commit, write_json
 from stable_baselines3 import SAC
 
 import c2f_envs.toy as toy
 from sb3_c2f import ARSQ, CQN, DemoReplayBuffer
 
-RESULTS = Path(__file__).resolve().parent / "results"
 TASK = "C2F/FineReach-v0"
 
 
@@ -79,10 +77,7 @@ def main(argv: list[str] | None = None) -> None:
             curves[name].append({"env_steps": model.num_timesteps, "success": success_rate(model),
                                  "param_abs_sum": checksum(model)})  # fmt: skip
         print(name, curves[name], flush=True)
-    root = Path(__file__).resolve().parent.parent
-    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True).stdout.strip()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"task": TASK, "chunk": args.chunk, "commit": commit, "curves": curves}, indent=1))
+    write_json(args.out, {"task": TASK, "chunk": args.chunk, "commit": commit(), "curves": curves}, indent=1)
 
 
 if __name__ == "__main__":

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import sys
 from pathlib import Path
 from types import ModuleType
 
@@ -81,8 +82,12 @@ TINY = {
 
 
 def load_benchmark_script(name: str) -> ModuleType:
-    """Import ``benchmarks/<name>.py`` (the folder is a set of scripts, not a package)."""
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
+    """Import ``benchmarks/<name>.py`` (the folder is a set of scripts, not a package: their sibling imports,
+    such as ``_shared``, resolve as when a script runs)."""
+    folder = Path(__file__).resolve().parents[1] / "benchmarks"
+    if str(folder) not in sys.path:
+        sys.path.append(str(folder))
+    path = folder / f"{name}.py"
     spec = importlib.util.spec_from_file_location(f"c2f_benchmark_{name}", path)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
