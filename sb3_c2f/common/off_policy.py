@@ -278,6 +278,8 @@ class C2FOffPolicyAlgorithm(SafeSaving):
             if lenient:
                 del self.replay_buffer_kwargs["memory_check"]
         self._create_aliases()
+        #: The loss check of this model's updates (deferred on devices other than the CPU).
+        self._loss_guard = LossGuard(deferred=self.device.type != "cpu")
         # Models saved before check_finite existed load with the default.
         self.policy.check_finite = getattr(self, "check_finite", "raise")
         demos = getattr(self, "demonstrations", None)
@@ -291,7 +293,7 @@ class C2FOffPolicyAlgorithm(SafeSaving):
 
     def _excluded_save_params(self) -> list[str]:
         # Run-time state: the bookkeeping of a train() call.
-        return [*super()._excluded_save_params(), "demonstrations", "_guard"]
+        return [*super()._excluded_save_params(), "demonstrations", "_loss_guard"]
 
     def add_demonstrations(self, demonstrations: DemoSource, as_demos: bool | str = "successes") -> int:
         """Check episodes against the env's spaces and add them to the replay buffer.
@@ -433,14 +435,6 @@ class C2FOffPolicyAlgorithm(SafeSaving):
         if self.max_grad_norm is not None:
             th.nn.utils.clip_grad_norm_(optimizer.param_groups[0]["params"], self.max_grad_norm)
         optimizer.step()
-
-    @property
-    def _loss_guard(self) -> LossGuard:
-        """The loss check of this model's updates (deferred on devices other than the CPU)."""
-        guard = self.__dict__.get("_guard")
-        if guard is None:
-            guard = self.__dict__["_guard"] = LossGuard(deferred=self.device.type != "cpu")
-        return guard
 
     def learn(
         self: SelfC2F,
