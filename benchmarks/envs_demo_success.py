@@ -38,18 +38,19 @@ CONTROLS = ("joint_delta", "ee_delta")
 class Suite:
     """What differs between the suites: the tasks, the planner and the result files."""
 
+    name: str  # c2f_envs.list_tasks(name)
     title: str
     results: str  # prefix of the result files
     task_target: float  # success every task should reach
     mean_target: float | None
 
     def tasks(self) -> dict[str, Any]:
-        return dict(c2f_envs.TASKS) if self.results == "envs" else dict(c2f_envs.RS_TASKS)
+        return dict(c2f_envs.TASKS) if self.name == "metaworld" else dict(c2f_envs.RS_TASKS)
 
     def planner(self, env_id: str, control: str, limit: int) -> tuple[Any, Any]:
         """The base env and its scripted planner."""
         spec = self.tasks()[env_id]
-        if self.results == "envs":
+        if self.name == "metaworld":
             from c2f_envs.demos import ScriptedPlanner
             from c2f_envs.metaworld_env import MetaWorldC2FEnv
 
@@ -63,8 +64,11 @@ class Suite:
 
 
 SUITES = {
-    "metaworld": Suite("Scripted-demo success", "envs", 0.9, None),
-    "robosuite": Suite("robosuite scripted-demo success", "robosuite", 0.8, 0.9),
+    name: Suite(name, title, results, task_target, mean_target)
+    for name, title, results, task_target, mean_target in (
+        ("metaworld", "Scripted-demo success", "envs", 0.9, None),
+        ("robosuite", "robosuite scripted-demo success", "robosuite", 0.8, 0.9),
+    )
 }
 
 
