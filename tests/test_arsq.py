@@ -40,6 +40,21 @@ def obs_batch(model: ARSQ, n: int) -> th.Tensor:
     return th.as_tensor(obs)
 
 
+def greedy_gaps(model: ARSQ, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """Per position, how far the taken bin's advantage is below the best bin's: ``[P, N]`` (0 for a greedy action).
+
+    Advantages are ``min_i A_i`` of the acting networks, teacher-forced on ``actions`` (env units).
+    """
+    policy = model.policy
+    with th.no_grad():
+        obs_tensor, _ = policy.obs_to_tensor(obs)
+        indices = policy.c2f.encode(th.as_tensor(policy.scale_action(actions)))
+        adv = policy.advantages(policy.extract(obs_tensor), indices, target=policy.act_with == "target")
+        adv = adv.min(dim=0).values  # [P, N, B]
+        taken = adv.gather(-1, policy.position_bins(indices).unsqueeze(-1)).squeeze(-1)
+        return (adv.max(dim=-1).values - taken).numpy()
+
+
 def all_joint_indices(levels: int, bins: int, dim: int) -> th.Tensor:
     """Every joint action as bin indices, ``[B ** (L * D), L, D]``."""
     combos = th.tensor(list(itertools.product(range(bins), repeat=levels * dim)))
@@ -304,11 +319,16 @@ def test_dense_state_preset_and_save_load(tmp_path):
     loaded = ARSQ.load(tmp_path / "dense")
     saved, restored = model.policy.state_dict(), loaded.policy.state_dict()
     assert saved.keys() == restored.keys() and all(th.equal(saved[k], restored[k]) for k in saved)
-    # Same weights, same scores; a greedy choice between two bins whose Q values agree to the last bits may
-    # still flip (a matmul's rounding depends on threads and memory alignment), so the chosen actions'
-    # values are compared, and they must be the original's best.
+    # Same weights, same function: the same actions get the same values from both models.
     after = loaded.predict(obs, deterministic=True)[0]
-    np.testing.assert_allclose(loaded.q_value(obs, after), model.q_value(obs, before), rtol=1e-5, atol=1e-6)
+    for acts in (before, after):
+        np.testing.assert_allclose(loaded.q_value(obs, acts), model.q_value(obs, acts), rtol=1e-5, atol=1e-6)
+    # A greedy choice between two bins whose advantages agree to the last bits may still flip (a matmul's
+    # rounding depends on threads and memory alignment), and a flip early in the sequence changes every later
+    # position. So each model's greedy action must be greedy for the other one too, position by position, up
+    # to rounding: its bin's advantage (teacher-forced on that action) is the best bin's.
+    for judge, acts in itertools.product((model, loaded), (before, after)):
+        assert greedy_gaps(judge, obs, acts).max() <= 1e-5
     assert isinstance(loaded.policy.optimizer, th.optim.Adam) and loaded.policy.alpha == 0.01
     assert isinstance(loaded.policy, ARSQPolicy)
 
