@@ -51,13 +51,10 @@ class ARSQ(C2FOffPolicyAlgorithm):
     :param policy: ``"MlpPolicy"``, ``"CnnPolicy"``, ``"MultiInputPolicy"`` or a policy class
     :param env: env or env id
     :param learning_rate: learning rate (constant or schedule)
-    :param levels: coarse-to-fine levels ``L``
-    :param bins: bins per level ``B``
     :param alpha: soft Q-learning temperature
     :param bc_margin: ``C_m`` of the BC loss (paper: -0.01 on RLBench, -1 on D4RL)
     :param bc_loss: ``"margin"`` (eq. 15: ``max(A(bin) - A(demo), C_m)`` on the other bins),
         ``"bc-v"`` (eq. 22: ``max(logsumexp_{bins != demo} A - A(demo), C_m)``) or ``"none"``
-    :param act_with: ``"target"`` (paper, RLBench) or ``"online"`` (D4RL) advantage networks for acting
     :param dims_outer: condition dimensions outer and levels inner (the paper's "Swap" ablation)
     :param n_steps: n-step return length (1, the authors' released configs)
     :param mixed_precision: run the update's matrix products under bf16 autocast (``"auto"``: only
@@ -69,7 +66,8 @@ class ARSQ(C2FOffPolicyAlgorithm):
         ``trunk_dim``, the ablations ``dim_conditioning`` / ``backbone`` / ``position_input``, ...;
         see :class:`~sb3_c2f.arsq.policies.ARSQPolicy`)
     :param kwargs: the shared arguments of :class:`~sb3_c2f.common.off_policy.C2FOffPolicyAlgorithm`
-        (``buffer_size``, ``batch_size``, ``demonstrations``, ``n_steps``, ``tau``, ``rl_coef``, ...)
+        (``levels``, ``bins``, ``act_with`` (the paper: targets on RLBench, online networks on D4RL),
+        ``buffer_size``, ``batch_size``, ``demonstrations``, ``tau``, ``rl_coef``, ...)
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
@@ -103,6 +101,7 @@ class ARSQ(C2FOffPolicyAlgorithm):
             "features_extractor_class": FlattenExtractor,
         },
     }
+    bc_losses = BC_LOSSES
     policy: ARSQPolicy
     value_net: ValueEnsemble
     value_net_target: ValueEnsemble
@@ -115,27 +114,14 @@ class ARSQ(C2FOffPolicyAlgorithm):
         env: GymEnv | str | None,
         learning_rate: float | Schedule = 5e-5,
         *,
-        levels: int = 3,
-        bins: int = 5,
         alpha: float = 0.001,
         bc_margin: float = -0.01,
         bc_loss: str = "margin",
-        act_with: str = "target",
         dims_outer: bool = False,
         n_steps: int = 1,
         policy_kwargs: dict[str, Any] | None = None,
         **kwargs: Any,
     ) -> None:
-        if bc_loss not in BC_LOSSES:
-            raise ValueError(f"bc_loss must be one of {BC_LOSSES}, got {bc_loss!r}")
-        policy_kwargs = {
-            "levels": levels,
-            "bins": bins,
-            "alpha": alpha,
-            "act_with": act_with,
-            "dims_outer": dims_outer,
-            **(policy_kwargs or {}),
-        }
         super().__init__(
             policy,
             env,
@@ -143,7 +129,7 @@ class ARSQ(C2FOffPolicyAlgorithm):
             n_steps=n_steps,
             bc_margin=bc_margin,
             bc_loss=bc_loss,
-            policy_kwargs=policy_kwargs,
+            policy_kwargs={"alpha": alpha, "dims_outer": dims_outer, **(policy_kwargs or {})},
             **kwargs,
         )
 

@@ -23,8 +23,9 @@ from torch.nn import functional as F
 
 from sb3_c2f.common.c2f import pick_bins
 from sb3_c2f.common.distributional import floored_logsumexp
-from sb3_c2f.common.networks import C2FFeaturesExtractor, part_dims_of
+from sb3_c2f.common.networks import part_dims_of
 from sb3_c2f.common.policies import C2FPolicy
+from sb3_c2f.common.utils import check_choice
 
 
 def _orthogonal_(weight: th.Tensor) -> None:
@@ -336,14 +337,11 @@ class ARSQPolicy(C2FPolicy):
     :param observation_space: observation space
     :param action_space: bounded Box action space
     :param lr_schedule: learning-rate schedule
-    :param levels: coarse-to-fine levels ``L``
-    :param bins: bins per level ``B``
     :param alpha: temperature of soft Q-learning
     :param net_arch: advantage backbone widths (paper: 3 x 512)
     :param value_net_arch: value network widths (default: ``net_arch``)
     :param activation_fn: activation (paper: SiLU with LayerNorm on RLBench, Tanh on D4RL)
     :param layer_norm: LayerNorm after each hidden linear (paper: on RLBench, off on D4RL)
-    :param act_with: ``"target"`` (paper, RLBench) or ``"online"`` (D4RL) advantage networks for acting
     :param dims_outer: position order with dimensions outer and levels inner (ablation)
     :param lookahead: positions evaluated ahead in each acting step (speed only, the same
         distribution): a step evaluates position ``p`` and, for every combination of bins at
@@ -352,9 +350,6 @@ class ARSQPolicy(C2FPolicy):
         same for a few rows as for one, so 1 halves the sequential steps (``benchmarks/arsq_cost.py``
         compares it with 0, the plain position-by-position loop); larger values grow the rows as
         ``B^k`` and were slower than 1 on this project's CPU during development.
-    :param trunk_dim: width of each network's feature trunks (authors: 64; None: no trunk)
-    :param trunk_bias: a bias in the trunks' linear layers (False: the authors' trunks, blind to the
-        norm of a small state; see :class:`~sb3_c2f.common.networks.Trunks`)
     :param position_input: feed ``one-hot(position)`` to the advantage backbone as well (this
         project's first version); the authors' network tells positions apart by their heads only
     :param dim_conditioning: ``False`` is the paper's "w/o Dim Cond." ablation (section 5.4): each
@@ -363,6 +358,9 @@ class ARSQPolicy(C2FPolicy):
     :param backbone: ``"shared"`` (ARSQ), ``"level"`` (the "Level Shared" ablation: one advantage
         backbone per level) or ``"separate"`` (one per position, as the authors' code builds the
         "Separate" ablation); the ablations act by one teacher-forced pass per position (slower)
+    :param kwargs: the arguments of :class:`~sb3_c2f.common.policies.C2FPolicy` (``levels``, ``bins``,
+        ``act_with``: the paper's RLBench runs act with the targets, its D4RL runs with the online
+        networks; the trunks, the features extractor, the optimizer, ``compile_acting``)
     """
 
     position_levels: th.Tensor
@@ -377,45 +375,19 @@ class ARSQPolicy(C2FPolicy):
         action_space: spaces.Box,
         lr_schedule: Schedule,
         *,
-        levels: int,
-        bins: int,
         alpha: float,
-        act_with: str,
         dims_outer: bool,
         net_arch: list[int] | None = None,
         value_net_arch: list[int] | None = None,
         activation_fn: type[nn.Module] = nn.SiLU,
         layer_norm: bool = True,
         lookahead: int = 1,
-        trunk_dim: int | None = 64,
-        trunk_bias: bool = True,
         position_input: bool = False,
         dim_conditioning: bool = True,
         backbone: str = "shared",
-        features_extractor_class: type[C2FFeaturesExtractor] = C2FFeaturesExtractor,
-        features_extractor_kwargs: dict[str, Any] | None = None,
-        normalize_images: bool = True,
-        optimizer_class: type[th.optim.Optimizer] = th.optim.AdamW,
-        optimizer_kwargs: dict[str, Any] | None = None,
-        compile_acting: bool = False,
+        **kwargs: Any,
     ) -> None:
-        super().__init__(
-            observation_space,
-            action_space,
-            lr_schedule,
-            levels=levels,
-            bins=bins,
-            trunk_dim=trunk_dim,
-            trunk_bias=trunk_bias,
-            features_extractor_class=features_extractor_class,
-            features_extractor_kwargs=features_extractor_kwargs,
-            normalize_images=normalize_images,
-            optimizer_class=optimizer_class,
-            optimizer_kwargs=optimizer_kwargs,
-            compile_acting=compile_acting,
-        )
-        if act_with not in ("target", "online"):
-            raise ValueError(f"act_with must be 'target' or 'online', got {act_with!r}")
+        super().__init__(observation_space, action_space, lr_schedule, **kwargs)
         if alpha <= 0:
             raise ValueError(f"alpha must be positive, got {alpha}")
         self.alpha = alpha
@@ -424,11 +396,10 @@ class ARSQPolicy(C2FPolicy):
         self.activation_fn, self.layer_norm = activation_fn, layer_norm
         if lookahead < 0:
             raise ValueError(f"lookahead must be >= 0, got {lookahead}")
-        if backbone not in BACKBONES:
-            raise ValueError(f"backbone must be one of {BACKBONES}, got {backbone!r}")
-        self.act_with, self.dims_outer, self.lookahead = act_with, dims_outer, lookahead
+        check_choice("backbone", backbone, BACKBONES)
+        self.dims_outer, self.lookahead = dims_outer, lookahead
         self.position_input, self.dim_conditioning, self.backbone = position_input, dim_conditioning, backbone
-        self.n_positions = levels * self.action_dim
+        self.n_positions = self.levels * self.action_dim
         level_of, dim_of = self.c2f.position_order(dims_outer)
         self.register_buffer("position_levels", level_of, persistent=False)
         self.register_buffer("position_dims", dim_of, persistent=False)
@@ -437,27 +408,26 @@ class ARSQPolicy(C2FPolicy):
         self._order = list(zip(level_of.tolist(), dim_of.tolist(), strict=True))
         # Centroid shift of a dimension when bin b is chosen at level l: (b - (B - 1) / 2) * 2 / B^(l + 1).
         widths = self.c2f.widths()
-        self.register_buffer(
-            "centroid_shift", (th.arange(bins).float() - (bins - 1) / 2.0) * widths.view(-1, 1), persistent=False
-        )
+        shift = (th.arange(self.bins).float() - (self.bins - 1) / 2.0) * widths.view(-1, 1)
+        self.register_buffer("centroid_shift", shift, persistent=False)
 
         parts = part_dims_of(self.features_extractor)
         groups = {"shared": None, "level": level_of, "separate": self.positions}[backbone]
         self.value_net = ValueEnsemble(
-            parts, trunk_dim, self.value_net_arch, activation_fn, layer_norm, trunk_bias=trunk_bias
+            parts, self.trunk_dim, self.value_net_arch, activation_fn, layer_norm, trunk_bias=self.trunk_bias
         )
         self.advantage_net = AdvantageEnsemble(
             parts,
-            trunk_dim,
+            self.trunk_dim,
             self.action_dim,
             self.n_positions,
-            bins,
+            self.bins,
             self.net_arch,
             activation_fn,
             layer_norm,
             position_input=position_input,
             group_of_position=groups,
-            trunk_bias=trunk_bias,
+            trunk_bias=self.trunk_bias,
         )
         self.value_net_target = copy.deepcopy(self.value_net).requires_grad_(False)
         self.advantage_net_target = copy.deepcopy(self.advantage_net).requires_grad_(False)
@@ -608,7 +578,6 @@ class ARSQPolicy(C2FPolicy):
             value_net_arch=self.value_net_arch,
             activation_fn=self.activation_fn,
             layer_norm=self.layer_norm,
-            act_with=self.act_with,
             dims_outer=self.dims_outer,
             lookahead=self.lookahead,
             position_input=self.position_input,

@@ -33,7 +33,7 @@ from sb3_c2f.common.demos import (
     match_observations,
     resolve_demonstrations,
 )
-from sb3_c2f.common.utils import import_env_suite
+from sb3_c2f.common.utils import check_choice, import_env_suite
 
 SelfBC = TypeVar("SelfBC", bound="BC")
 
@@ -78,8 +78,7 @@ class BC(TD3):
         **kwargs: Any,
     ) -> None:
         import_env_suite(env)
-        if bc_data not in DEMO_MODES:
-            raise ValueError(f"bc_data must be one of {DEMO_MODES}, got {bc_data!r}")
+        check_choice("bc_data", bc_data, DEMO_MODES)
         super().__init__(
             policy,
             env,

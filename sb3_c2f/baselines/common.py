@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -20,6 +21,23 @@ def sample_with_demo_flags(model: OffPolicyAlgorithm, batch_size: int) -> tuple[
             "demos with add_episodes() (the benchmark runner does both)"
         )
     return replay_data, is_demo
+
+
+def demo_batches(model: Any, gradient_steps: int, batch_size: int) -> Iterator[tuple[Any, th.Tensor]]:
+    """The start of a TD3-style ``train()``: training mode and the actor's and critic's learning rates, then
+    ``gradient_steps`` batches with their ``is_demo`` flags, each update counted in ``_n_updates`` as it starts."""
+    model.policy.set_training_mode(True)
+    model._update_learning_rate([model.actor.optimizer, model.critic.optimizer])
+    for _ in range(gradient_steps):
+        model._n_updates += 1
+        yield sample_with_demo_flags(model, batch_size)
+
+
+def optimizer_step(optimizer: th.optim.Optimizer, loss: th.Tensor) -> None:
+    """One gradient step of ``optimizer`` on ``loss``."""
+    optimizer.zero_grad()
+    loss.backward()
+    optimizer.step()
 
 
 def smoothed_target_actions(model: Any, replay_data: Any) -> th.Tensor:

@@ -41,7 +41,7 @@ from stable_baselines3.td3.policies import TD3Policy
 from torch import nn
 from torch.nn import functional as F
 
-from sb3_c2f.baselines.common import UpdateStats, sample_with_demo_flags, smoothed_target_actions
+from sb3_c2f.baselines.common import UpdateStats, demo_batches, optimizer_step, smoothed_target_actions
 from sb3_c2f.common.distributional import expectation, make_support, project
 from sb3_c2f.common.networks import Trunks
 from sb3_c2f.common.utils import import_env_suite
@@ -190,25 +190,17 @@ class DrQV2Plus(TD3):
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         """One critic step (cross-entropy to the C51 target, summed over heads) and one actor step per update."""
-        self.policy.set_training_mode(True)
-        self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
         stats = UpdateStats()
-        for _ in range(gradient_steps):
-            self._n_updates += 1
-            replay_data, is_demo = sample_with_demo_flags(self, batch_size)
+        for replay_data, is_demo in demo_batches(self, gradient_steps, batch_size):
             target = self.critic_target_distribution(replay_data)
             logits = self.critic(replay_data.observations, replay_data.actions)
             critic_loss = sum(-(target * F.log_softmax(z, dim=-1)).sum(-1).mean() for z in logits)
             assert isinstance(critic_loss, th.Tensor)
             stats.add(critic_loss=critic_loss.detach())
-            self.critic.optimizer.zero_grad()
-            critic_loss.backward()
-            self.critic.optimizer.step()
+            optimizer_step(self.critic.optimizer, critic_loss)
             actor_loss, parts = self.actor_loss(replay_data.observations, replay_data.actions, is_demo)
             stats.add(actor_loss=actor_loss.detach(), **parts)
-            self.actor.optimizer.zero_grad()
-            actor_loss.backward()
-            self.actor.optimizer.step()
+            optimizer_step(self.actor.optimizer, actor_loss)
             polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
             polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
         stats.record(self)

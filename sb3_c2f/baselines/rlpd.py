@@ -29,7 +29,7 @@ from stable_baselines3.sac.policies import SACPolicy
 from torch import nn
 from torch.nn import functional as F
 
-from sb3_c2f.baselines.common import UpdateStats
+from sb3_c2f.baselines.common import UpdateStats, optimizer_step
 from sb3_c2f.common.utils import import_env_suite
 
 
@@ -116,9 +116,7 @@ class RLPD(SAC):
                 ent_coef = th.exp(self.log_ent_coef.detach())
                 assert isinstance(self.target_entropy, float)
                 ent_coef_loss = -(self.log_ent_coef * (log_prob + self.target_entropy).detach()).mean()
-                self.ent_coef_optimizer.zero_grad()
-                ent_coef_loss.backward()
-                self.ent_coef_optimizer.step()
+                optimizer_step(self.ent_coef_optimizer, ent_coef_loss)
                 stats.add(ent_coef_loss=ent_coef_loss.detach())
             else:
                 ent_coef = self.ent_coef_tensor
@@ -131,14 +129,10 @@ class RLPD(SAC):
             current_q = self.critic(replay_data.observations, replay_data.actions)
             critic_loss = 0.5 * sum(F.mse_loss(q, target_q) for q in current_q)
             assert isinstance(critic_loss, th.Tensor)
-            self.critic.optimizer.zero_grad()
-            critic_loss.backward()
-            self.critic.optimizer.step()
+            optimizer_step(self.critic.optimizer, critic_loss)
             q_pi = th.cat(self.critic(replay_data.observations, actions_pi), dim=1).mean(dim=1, keepdim=True)
             actor_loss = (ent_coef * log_prob - q_pi).mean()
-            self.actor.optimizer.zero_grad()
-            actor_loss.backward()
-            self.actor.optimizer.step()
+            optimizer_step(self.actor.optimizer, actor_loss)
             if gradient_step % self.target_update_interval == 0:
                 polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
                 polyak_update(self.batch_norm_stats, self.batch_norm_stats_target, 1.0)

@@ -22,7 +22,7 @@ from stable_baselines3 import TD3
 from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
-from sb3_c2f.baselines.common import UpdateStats, sample_with_demo_flags, smoothed_target_actions
+from sb3_c2f.baselines.common import UpdateStats, demo_batches, optimizer_step, smoothed_target_actions
 from sb3_c2f.common.utils import import_env_suite
 
 
@@ -56,12 +56,8 @@ class TD3BC(TD3):
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         """TD3's update with :meth:`actor_loss` in the delayed actor step."""
-        self.policy.set_training_mode(True)
-        self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
         stats = UpdateStats()
-        for _ in range(gradient_steps):
-            self._n_updates += 1
-            replay_data, is_demo = sample_with_demo_flags(self, batch_size)
+        for replay_data, is_demo in demo_batches(self, gradient_steps, batch_size):
             discounts = replay_data.discounts if replay_data.discounts is not None else self.gamma
             with th.no_grad():
                 next_actions = smoothed_target_actions(self, replay_data)
@@ -72,15 +68,11 @@ class TD3BC(TD3):
             critic_loss = sum(F.mse_loss(q, target_q) for q in current_q)
             assert isinstance(critic_loss, th.Tensor)
             stats.add(critic_loss=critic_loss.detach())
-            self.critic.optimizer.zero_grad()
-            critic_loss.backward()
-            self.critic.optimizer.step()
+            optimizer_step(self.critic.optimizer, critic_loss)
             if self._n_updates % self.policy_delay == 0:
                 actor_loss, parts = self.actor_loss(replay_data.observations, replay_data.actions, is_demo)
                 stats.add(actor_loss=actor_loss.detach(), **parts)
-                self.actor.optimizer.zero_grad()
-                actor_loss.backward()
-                self.actor.optimizer.step()
+                optimizer_step(self.actor.optimizer, actor_loss)
                 polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
                 polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
                 polyak_update(self.critic_batch_norm_stats, self.critic_batch_norm_stats_target, 1.0)

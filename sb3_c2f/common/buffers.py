@@ -50,8 +50,21 @@ from stable_baselines3.common.buffers import BaseBuffer, DictReplayBuffer, Repla
 from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_c2f.common.demos import Episode, is_successful, match_observations, validate_episode
-from sb3_c2f.common.stores import MEMORY_CHECKS, TransitionStore, by_key, check_memory, frame_layouts
-from sb3_c2f.common.utils import CHECK_FINITE_MODES, check_saved_version, first_non_finite, package_version
+from sb3_c2f.common.stores import (
+    MEMORY_CHECKS,
+    Transitions,
+    TransitionStore,
+    by_key,
+    check_memory,
+    frame_layouts,
+)
+from sb3_c2f.common.utils import (
+    CHECK_FINITE_MODES,
+    check_choice,
+    check_saved_version,
+    first_non_finite,
+    package_version,
+)
 
 TensorObs = th.Tensor | dict[str, th.Tensor]
 NumpyObs = np.ndarray | dict[str, np.ndarray]
@@ -180,12 +193,9 @@ class DemoReplayBuffer(ReplayBuffer):
             raise ValueError(f"buffer_size ({buffer_size}) must be at least n_envs ({n_envs})")
         if int(frame_stack) != frame_stack or frame_stack < 1:
             raise ValueError(f"frame_stack must be a positive int, got {frame_stack!r}")
-        if sampling not in SAMPLING_MODES:
-            raise ValueError(f"sampling must be one of {SAMPLING_MODES}, got {sampling!r}")
-        if memory_check not in MEMORY_CHECKS:
-            raise ValueError(f"memory_check must be one of {MEMORY_CHECKS}, got {memory_check!r}")
-        if check_finite not in CHECK_FINITE_MODES:
-            raise ValueError(f"check_finite must be one of {CHECK_FINITE_MODES}, got {check_finite!r}")
+        check_choice("sampling", sampling, SAMPLING_MODES)
+        check_choice("memory_check", memory_check, MEMORY_CHECKS)
+        check_choice("check_finite", check_finite, CHECK_FINITE_MODES)
         self.optimize_memory_usage = False
         self.handle_timeout_termination = handle_timeout_termination
         self.demo_fraction = float(demo_fraction)
@@ -283,17 +293,8 @@ class DemoReplayBuffer(ReplayBuffer):
         linked[linked] = store.episode[prev[linked]] == self._episode_ids[linked]
         linked &= (prev - store.pos) % store.capacity >= self.n_envs
         prev[~linked] = -1
-        rows = store.add(
-            self._newest_frames(obs),
-            self._newest_frames(next_obs),
-            action,
-            reward,
-            terminations,
-            done,
-            prev,
-            self._episode_ids.copy(),
-            steps,
-        )
+        data = Transitions(self._newest_frames(obs), self._newest_frames(next_obs), action, reward, terminations, done)
+        rows = store.add(data, prev, self._episode_ids.copy(), steps)
         for env_idx in range(self.n_envs):  # a loop over envs, for their episodes in progress
             self._episode_rows[env_idx].append(int(rows[env_idx]))
             if done[env_idx]:

@@ -18,6 +18,8 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 from torch.nn import functional as F
 
+from sb3_c2f.common.utils import check_choice
+
 
 def mlp(
     input_dim: int,
@@ -138,8 +140,7 @@ class CameraEncoder(nn.Module):
         center: bool = True,
     ) -> None:
         super().__init__()
-        if norm not in ENCODER_NORMS:
-            raise ValueError(f"norm must be one of {ENCODER_NORMS}, got {norm!r}")
+        check_choice("norm", norm, ENCODER_NORMS)
         self.center = center
         self.channels_last = norm == "channel"
         layers: list[nn.Module] = []

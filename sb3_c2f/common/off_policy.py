@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import warnings
 from abc import abstractmethod
-from typing import Any, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 import torch as th
@@ -47,6 +47,7 @@ from sb3_c2f.common.policies import C2FPolicy, check_policy_space
 from sb3_c2f.common.precision import check_mixed_precision, use_bf16
 from sb3_c2f.common.utils import (
     CHECK_FINITE_MODES,
+    check_choice,
     describe_non_finite,
     import_env_suite,
 )
@@ -86,6 +87,9 @@ class C2FOffPolicyAlgorithm(SafeSaving):
     :param policy: ``"MlpPolicy"``, ``"CnnPolicy"``, ``"MultiInputPolicy"`` or a policy class
     :param env: env or env id
     :param learning_rate: learning rate (constant or schedule)
+    :param levels: coarse-to-fine levels ``L`` (3 in both papers' RLBench settings)
+    :param bins: bins per level ``B`` (5 in both)
+    :param act_with: ``"target"`` (both papers' RLBench settings) or ``"online"`` networks for acting
     :param buffer_size: online store rows
     :param learning_starts: env steps of uniform (quantised) random actions before learning
     :param batch_size: online rows per batch
@@ -130,6 +134,8 @@ class C2FOffPolicyAlgorithm(SafeSaving):
     :param _init_setup_model: build the networks at construction
     """
 
+    #: The algorithm's choices of ``bc_loss``.
+    bc_losses: ClassVar[tuple[str, ...]] = ()
     policy: C2FPolicy
     replay_buffer: DemoReplayBuffer
 
@@ -142,6 +148,9 @@ class C2FOffPolicyAlgorithm(SafeSaving):
         n_steps: int,
         bc_margin: float,
         bc_loss: str,
+        levels: int = 3,
+        bins: int = 5,
+        act_with: str = "target",
         buffer_size: int = 1_000_000,
         learning_starts: int = 100,
         batch_size: int = 256,
@@ -173,18 +182,17 @@ class C2FOffPolicyAlgorithm(SafeSaving):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
-        if bc_data not in DEMO_MODES:
-            raise ValueError(f"bc_data must be one of {DEMO_MODES}, got {bc_data!r}")
-        if loss_normalization not in LOSS_NORMALIZATIONS:
-            raise ValueError(f"loss_normalization must be one of {LOSS_NORMALIZATIONS}, got {loss_normalization!r}")
-        if check_finite not in CHECK_FINITE_MODES:
-            raise ValueError(f"check_finite must be one of {CHECK_FINITE_MODES}, got {check_finite!r}")
+        check_choice("bc_loss", bc_loss, self.bc_losses)
+        check_choice("bc_data", bc_data, DEMO_MODES)
+        check_choice("loss_normalization", loss_normalization, LOSS_NORMALIZATIONS)
+        check_choice("check_finite", check_finite, CHECK_FINITE_MODES)
         if env is not None:
             # Check before SB3's assertion so that the user gets an actionable message.
             import_env_suite(env)
             env = maybe_make_env(env, verbose)
             check_action_space(env.action_space)  # type: ignore[union-attr]
-        policy_kwargs = dict(policy_kwargs or {})
+        # The coarse-to-fine settings belong to the policy; the caller's policy_kwargs have the last word.
+        policy_kwargs = {"levels": levels, "bins": bins, "act_with": act_with, **(policy_kwargs or {})}
         policy_kwargs["optimizer_kwargs"] = {"weight_decay": weight_decay, **policy_kwargs.get("optimizer_kwargs", {})}
         super().__init__(
             policy,

@@ -35,6 +35,7 @@ class C2FPolicy(BasePolicy):
     :param lr_schedule: learning-rate schedule
     :param levels: coarse-to-fine levels
     :param bins: bins per level
+    :param act_with: ``"target"`` (both papers' RLBench settings) or ``"online"`` networks for acting
     :param trunk_dim: width of each network's ``Linear -> LayerNorm -> Tanh`` trunk per feature part
         (authors: 64); None feeds the encoder output (or the state) to the networks directly
     :param trunk_bias: a bias in the trunks' linear layers. The authors' code has none, which makes
@@ -66,15 +67,18 @@ class C2FPolicy(BasePolicy):
         *,
         levels: int,
         bins: int,
-        trunk_dim: int | None,
-        trunk_bias: bool,
-        features_extractor_class: type[C2FFeaturesExtractor],
-        features_extractor_kwargs: dict[str, Any] | None,
-        normalize_images: bool,
-        optimizer_class: type[th.optim.Optimizer],
-        optimizer_kwargs: dict[str, Any] | None,
-        compile_acting: bool,
+        act_with: str,
+        trunk_dim: int | None = 64,
+        trunk_bias: bool = True,
+        features_extractor_class: type[C2FFeaturesExtractor] = C2FFeaturesExtractor,
+        features_extractor_kwargs: dict[str, Any] | None = None,
+        normalize_images: bool = True,
+        optimizer_class: type[th.optim.Optimizer] = th.optim.AdamW,
+        optimizer_kwargs: dict[str, Any] | None = None,
+        compile_acting: bool = False,
     ) -> None:
+        if act_with not in ("target", "online"):
+            raise ValueError(f"act_with must be 'target' or 'online', got {act_with!r}")
         super().__init__(
             observation_space,
             action_space,
@@ -88,6 +92,7 @@ class C2FPolicy(BasePolicy):
         self.action_dim = int(np.prod(action_space.shape))
         self.levels = levels
         self.bins = bins
+        self.act_with = act_with
         self.trunk_dim, self.trunk_bias = trunk_dim, trunk_bias
         self.c2f = CoarseToFine(levels, bins, self.action_dim)
         self.features_extractor = self.make_features_extractor()  # type: ignore[assignment]
@@ -178,6 +183,7 @@ class C2FPolicy(BasePolicy):
         data.update(
             levels=self.levels,
             bins=self.bins,
+            act_with=self.act_with,
             trunk_dim=self.trunk_dim,
             trunk_bias=self.trunk_bias,
             features_extractor_class=self.features_extractor_class,

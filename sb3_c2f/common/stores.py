@@ -136,6 +136,17 @@ class RowWeights:
         return np.minimum(start + offset, self.n - 1)
 
 
+class Transitions(NamedTuple):
+    """``k`` transitions as a store writes them: observations as single frames, ``[k, *frame]``."""
+
+    obs: NumpyObs
+    next_obs: NumpyObs
+    actions: np.ndarray
+    rewards: np.ndarray
+    terminations: np.ndarray
+    ends: np.ndarray  # terminated or truncated
+
+
 class TransitionStore:
     """Flat ring storage of transitions, linked into episodes.
 
@@ -220,18 +231,13 @@ class TransitionStore:
     # --- writing ------------------------------------------------------------------------------
     def add(
         self,
-        obs: NumpyObs,
-        next_obs: NumpyObs,
-        actions: np.ndarray,
-        rewards: np.ndarray,
-        terminations: np.ndarray,
-        ends: np.ndarray,
+        data: Transitions,
         prev_rows: np.ndarray,
         episodes: np.ndarray,
         steps: np.ndarray,
         is_demo: np.ndarray | bool = False,
     ) -> np.ndarray:
-        """Write ``k`` rows (observations as single frames, ``[k, *frame]``).
+        """Write ``k`` rows.
 
         :param prev_rows: the row each new row continues, -1 for none (an episode start, or a
             continuation whose previous row is lost: ``steps > 0`` then marks its history as lost)
@@ -239,6 +245,7 @@ class TransitionStore:
         :param steps: index of each row in its episode
         :return: the rows written
         """
+        obs, next_obs, actions, rewards, terminations, ends = data
         k = len(actions)
         if k > self.capacity:
             raise ValueError(f"Cannot write {k} rows at once into a store of capacity {self.capacity}")
@@ -288,38 +295,29 @@ class TransitionStore:
         terms = np.asarray(terminations, dtype=bool)
         ends = terms | np.asarray(truncations, dtype=bool)
         first, nxt = _map(obs, lambda _, v: v[:-1]), _map(obs, lambda _, v: v[1:])
-        return self._add_linked(first, nxt, actions, rewards, terms, ends, is_demo)
+        return self._add_linked(Transitions(first, nxt, actions, rewards, terms, ends), is_demo)
 
     def copy_rows_from(self, other: TransitionStore, rows: np.ndarray, is_demo: bool = True) -> np.ndarray:
         """Append ``rows`` of ``other`` (one whole episode, in order) as one linked episode."""
-        return self._add_linked(
+        data = Transitions(
             _take(other.observations, rows),
             _take(other.next_observations, rows),
             other.actions[rows],
             other.rewards[rows],
             other.terminations[rows],
             other.ends[rows],
-            is_demo,
         )
+        return self._add_linked(data, is_demo)
 
-    def _add_linked(
-        self,
-        obs: NumpyObs,
-        next_obs: NumpyObs,
-        actions: np.ndarray,
-        rewards: np.ndarray,
-        terminations: np.ndarray,
-        ends: np.ndarray,
-        is_demo: bool,
-    ) -> np.ndarray:
+    def _add_linked(self, data: Transitions, is_demo: bool) -> np.ndarray:
         """Write one whole episode as consecutive linked rows."""
-        t = len(actions)
-        ends = np.array(ends, dtype=bool)
+        t = len(data.actions)
+        ends = np.array(data.ends, dtype=bool)
         ends[-1] = True  # the stored episode ends here whatever its flags say
         prev = (self.pos + np.arange(t) - 1) % self.capacity
         prev[0] = -1
         episode = self.new_episode_ids(1)
-        rows = self.add(obs, next_obs, actions, rewards, terminations, ends, prev, episode, np.arange(t), is_demo)
+        rows = self.add(data._replace(ends=ends), prev, episode, np.arange(t), is_demo)
         self.ep_len[rows] = t
         self.weights.set(rows, 1.0 / t)
         return rows

@@ -18,6 +18,7 @@ __all__ = [
     "CHECK_FINITE_MODES",
     "atomic_write",
     "available_memory",
+    "check_choice",
     "import_env_suite",
     "check_saved_version",
     "describe_non_finite",
@@ -77,6 +78,12 @@ def available_memory() -> int | None:
         return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
     except (ValueError, OSError, AttributeError):
         return None
+
+
+def check_choice(name: str, value: Any, choices: tuple[Any, ...]) -> None:
+    """A ``ValueError`` that names the setting and its choices when ``value`` is not one of them."""
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {choices}, got {value!r}")
 
 
 # --- finiteness ---------------------------------------------------------------------------------------

@@ -49,22 +49,19 @@ class CQN(C2FOffPolicyAlgorithm):
     :param policy: ``"MlpPolicy"``, ``"CnnPolicy"``, ``"MultiInputPolicy"`` or a policy class
     :param env: env or env id
     :param learning_rate: AdamW learning rate (constant or schedule)
-    :param levels: coarse-to-fine levels ``L``
-    :param bins: bins per level ``B``
     :param num_atoms: C51 atoms
     :param v_min: lowest atom
     :param v_max: highest atom
     :param bc_margin: margin ``m`` of the margin BC loss
     :param bc_loss: ``"margin+fosd"`` (paper, distributional), ``"margin"``, ``"fosd"`` or ``"none"``
     :param exploration_std: Gaussian noise std (in ``[-1, 1]`` units) when acting stochastically
-    :param act_with: ``"target"`` (paper, RLBench) or ``"online"`` critic for acting
     :param distributional: C51 critic (paper) or scalar Q with a squared TD loss (ablation)
     :param dueling: dueling heads (paper) or plain heads (ablation)
     :param shared_dueling_body: value and advantage heads on one MLP stream (cheaper, see
         :class:`~sb3_c2f.cqn.policies.CQNCritic`) instead of the authors' two streams
     :param n_steps: n-step return length (3, the paper's; the authors' released RLBench config uses 1)
     :param kwargs: the shared arguments of :class:`~sb3_c2f.common.off_policy.C2FOffPolicyAlgorithm`
-        (``buffer_size``, ``batch_size``, ``demonstrations``, ``tau``, ``rl_coef``, ...)
+        (``levels``, ``bins``, ``act_with``, ``buffer_size``, ``batch_size``, ``demonstrations``, ``tau``, ...)
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
@@ -72,6 +69,7 @@ class CQN(C2FOffPolicyAlgorithm):
         "CnnPolicy": CnnPolicy,
         "MultiInputPolicy": MultiInputPolicy,
     }
+    bc_losses = BC_LOSSES
     policy: CQNPolicy
     critic: CQNCritic
     critic_target: CQNCritic
@@ -82,15 +80,12 @@ class CQN(C2FOffPolicyAlgorithm):
         env: GymEnv | str | None,
         learning_rate: float | Schedule = 5e-5,
         *,
-        levels: int = 3,
-        bins: int = 5,
         num_atoms: int = 51,
         v_min: float = -2.0,
         v_max: float = 2.0,
         bc_margin: float = 0.01,
         bc_loss: str = "margin+fosd",
         exploration_std: float = 0.01,
-        act_with: str = "target",
         distributional: bool = True,
         dueling: bool = True,
         shared_dueling_body: bool = False,
@@ -98,24 +93,18 @@ class CQN(C2FOffPolicyAlgorithm):
         policy_kwargs: dict[str, Any] | None = None,
         **kwargs: Any,
     ) -> None:
-        if bc_loss not in BC_LOSSES:
-            raise ValueError(f"bc_loss must be one of {BC_LOSSES}, got {bc_loss!r}")
         if not distributional and "fosd" in bc_loss:
             raise ValueError(
                 f"bc_loss={bc_loss!r} needs return distributions: use bc_loss='margin' with distributional=False"
             )
-        policy_kwargs = {
-            "levels": levels,
-            "bins": bins,
+        critic = {
             "num_atoms": num_atoms,
             "v_min": v_min,
             "v_max": v_max,
             "distributional": distributional,
             "dueling": dueling,
             "shared_dueling_body": shared_dueling_body,
-            "act_with": act_with,
             "exploration_std": exploration_std,
-            **(policy_kwargs or {}),
         }
         super().__init__(
             policy,
@@ -124,7 +113,7 @@ class CQN(C2FOffPolicyAlgorithm):
             bc_margin=bc_margin,
             bc_loss=bc_loss,
             n_steps=n_steps,
-            policy_kwargs=policy_kwargs,
+            policy_kwargs={**critic, **(policy_kwargs or {})},
             **kwargs,
         )
 

@@ -16,7 +16,7 @@ from torch.nn import functional as F
 
 from sb3_c2f.common.c2f import pick_bins, refine
 from sb3_c2f.common.distributional import expectation, make_support
-from sb3_c2f.common.networks import C2FFeaturesExtractor, Trunks, mlp, orthogonal_init, part_dims_of
+from sb3_c2f.common.networks import Trunks, mlp, orthogonal_init, part_dims_of
 from sb3_c2f.common.policies import C2FPolicy
 
 
@@ -31,26 +31,15 @@ class CriticStream(nn.Module):
     """One stream of the CQN critic: its own :class:`~sb3_c2f.common.networks.Trunks`, then the
     level-conditioned MLP over ``[trunk features, previous-level centroids, level one-hot]``.
 
-    :param part_dims: widths of the parts of the encoder features
-    :param trunk_dim: trunk width per part (None: no trunk)
-    :param action_dim: ``D``
-    :param levels: ``L``
+    :param trunks: the stream's feature trunks
+    :param extra_dim: width of the conditioning input (``D`` centroids and ``L`` one-hot entries)
     :param net_arch: hidden widths of the bias-free LayerNorm/SiLU MLP
-    :param trunk_bias: a bias in the trunks' linear layers
     """
 
-    def __init__(
-        self,
-        part_dims: list[int],
-        trunk_dim: int | None,
-        action_dim: int,
-        levels: int,
-        net_arch: list[int],
-        trunk_bias: bool = True,
-    ) -> None:
+    def __init__(self, trunks: Trunks, extra_dim: int, net_arch: list[int]) -> None:
         super().__init__()
-        self.trunks = Trunks(part_dims, trunk_dim, trunk_bias)
-        self.body = mlp(self.trunks.output_dim + action_dim + levels, net_arch)
+        self.trunks = trunks
+        self.body = mlp(trunks.output_dim + extra_dim, net_arch)
 
     def hidden(self, embedded: th.Tensor, prev_centroids: th.Tensor, one_hot: th.Tensor) -> th.Tensor:
         """``[N, T]`` trunk output, ``[N, K, D]`` centroids, ``[N, K, L]`` one-hot -> ``[N, K, H]``."""
@@ -97,12 +86,12 @@ class CQNCritic(nn.Module):
         super().__init__()
         self.action_dim, self.levels, self.bins, self.num_atoms = action_dim, levels, bins, num_atoms
         self.dueling, self.shared_dueling_body = dueling, shared_dueling_body and dueling
-        self.advantage_stream = CriticStream(part_dims, trunk_dim, action_dim, levels, net_arch, trunk_bias)
-        self.value_stream = (
-            CriticStream(part_dims, trunk_dim, action_dim, levels, net_arch, trunk_bias)
-            if dueling and not self.shared_dueling_body
-            else None
-        )
+
+        def new_stream() -> CriticStream:
+            return CriticStream(Trunks(part_dims, trunk_dim, trunk_bias), action_dim + levels, net_arch)
+
+        self.advantage_stream = new_stream()
+        self.value_stream = new_stream() if dueling and not self.shared_dueling_body else None
         self.advantage = nn.Linear(net_arch[-1], action_dim * bins * num_atoms)
         self.value = nn.Linear(net_arch[-1], action_dim * num_atoms) if dueling else None
         self.apply(orthogonal_init)
@@ -189,8 +178,6 @@ class CQNPolicy(C2FPolicy):
     :param observation_space: observation space
     :param action_space: bounded Box action space
     :param lr_schedule: learning-rate schedule
-    :param levels: coarse-to-fine levels ``L``
-    :param bins: bins per level ``B``
     :param num_atoms: C51 atoms (ignored when ``distributional=False``)
     :param v_min: lowest atom
     :param v_max: highest atom
@@ -198,12 +185,10 @@ class CQNPolicy(C2FPolicy):
     :param dueling: dueling heads over bins (paper) or plain heads (ablation)
     :param shared_dueling_body: value and advantage heads on one MLP stream instead of the authors'
         two streams (about half the critic's matmul work: one trunk set and one MLP per critic)
-    :param net_arch: MLP widths of each critic stream
-    :param trunk_dim: width of each network's feature trunks (authors: 64; None: no trunk)
-    :param trunk_bias: a bias in the trunks' linear layers (False: the authors' trunks, blind to the
-        norm of a small state; see :class:`~sb3_c2f.common.networks.Trunks`)
-    :param act_with: ``"target"`` (paper, RLBench) or ``"online"`` (DMC configs) critic for acting
     :param exploration_std: Gaussian noise std in ``[-1, 1]`` units when acting stochastically
+    :param net_arch: MLP widths of each critic stream
+    :param kwargs: the arguments of :class:`~sb3_c2f.common.policies.C2FPolicy` (``levels``, ``bins``,
+        ``act_with``, the trunks, the features extractor, the optimizer, ``compile_acting``)
     """
 
     support: th.Tensor
@@ -214,49 +199,23 @@ class CQNPolicy(C2FPolicy):
         action_space: spaces.Box,
         lr_schedule: Schedule,
         *,
-        levels: int,
-        bins: int,
         num_atoms: int,
         v_min: float,
         v_max: float,
         distributional: bool,
         dueling: bool,
         shared_dueling_body: bool,
-        act_with: str,
         exploration_std: float,
         net_arch: list[int] | None = None,
-        trunk_dim: int | None = 64,
-        trunk_bias: bool = True,
-        features_extractor_class: type[C2FFeaturesExtractor] = C2FFeaturesExtractor,
-        features_extractor_kwargs: dict[str, Any] | None = None,
-        normalize_images: bool = True,
-        optimizer_class: type[th.optim.Optimizer] = th.optim.AdamW,
-        optimizer_kwargs: dict[str, Any] | None = None,
-        compile_acting: bool = False,
+        **kwargs: Any,
     ) -> None:
-        super().__init__(
-            observation_space,
-            action_space,
-            lr_schedule,
-            levels=levels,
-            bins=bins,
-            trunk_dim=trunk_dim,
-            trunk_bias=trunk_bias,
-            features_extractor_class=features_extractor_class,
-            features_extractor_kwargs=features_extractor_kwargs,
-            normalize_images=normalize_images,
-            optimizer_class=optimizer_class,
-            optimizer_kwargs=optimizer_kwargs,
-            compile_acting=compile_acting,
-        )
-        if act_with not in ("target", "online"):
-            raise ValueError(f"act_with must be 'target' or 'online', got {act_with!r}")
+        super().__init__(observation_space, action_space, lr_schedule, **kwargs)
         self.num_atoms = num_atoms
         self.n_outputs = num_atoms if distributional else 1  # atoms per bin actually produced
         self.v_min, self.v_max = v_min, v_max
         self.distributional, self.dueling, self.shared_dueling_body = distributional, dueling, shared_dueling_body
         self.net_arch = list(net_arch) if net_arch is not None else [512, 512]
-        self.act_with, self.exploration_std = act_with, exploration_std
+        self.exploration_std = exploration_std
         self.register_buffer("support", make_support(v_min, v_max, num_atoms) if distributional else th.zeros(1))
         self.critic = self._make_critic()
         self.critic_target = self._make_critic()
@@ -341,7 +300,6 @@ class CQNPolicy(C2FPolicy):
             dueling=self.dueling,
             shared_dueling_body=self.shared_dueling_body,
             net_arch=self.net_arch,
-            act_with=self.act_with,
             exploration_std=self.exploration_std,
         )
         return data
