@@ -1,4 +1,5 @@
-"""What the benchmark scripts share: where results go, the record of the run that made them, and file writes.
+"""What the benchmark scripts share: where results go, the record of the run that made them, file writes and
+the declaration of their plain numeric options.
 
 The scripts import it as a sibling module (``from _shared import ...``: Python puts the script's folder on
 ``sys.path``); ``tests/conftest.py``'s loader does the same for the tests that import a script.
@@ -6,6 +7,7 @@ The scripts import it as a sibling module (``from _shared import ...``: Python p
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import platform
@@ -18,6 +20,21 @@ from c2f_episodes.storage import atomic_write
 
 RESULTS = Path(__file__).resolve().parent / "results"
 ROOT = Path(__file__).resolve().parent.parent
+
+
+def add_numbers(parser: argparse.ArgumentParser, **defaults: float) -> None:
+    """Declare an option ``--<name>`` (underscores become dashes) for each keyword, in their order, typed as its
+    default (``int`` or ``float``) and without help text: the sizes and counts that most scripts take.
+
+    :param parser: the script's parser
+    :param defaults: each option's default, e.g. ``batch_size=256, lr=1e-3``
+    :raises TypeError: where a default is not an ``int`` or a ``float`` (a ``bool`` would parse any text as true)
+    """
+    for name, default in defaults.items():
+        kind = type(default)
+        if kind not in (int, float):
+            raise TypeError(f"--{name}: the default is {default!r}, not an int or a float")
+        parser.add_argument("--" + name.replace("_", "-"), type=kind, default=default)
 
 
 def machine() -> str:

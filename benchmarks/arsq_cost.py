@@ -44,7 +44,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch as th
-from _shared import RESULTS, run_meta, write_json
+from _shared import RESULTS, add_numbers, run_meta, write_json
 from cost import with_setting  # benchmarks/cost.py, beside this script
 from gymnasium import spaces
 from stable_baselines3.common.logger import configure
@@ -226,12 +226,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=list(CONFIGS))
     parser.add_argument("--net-arch", type=int, nargs="+", default=[512, 512, 512])
-    parser.add_argument("--batch", type=int, default=256)
-    parser.add_argument("--pixel-batch", type=int, default=32)
-    parser.add_argument("--rounds", type=int, default=5)
-    parser.add_argument("--infer-calls", type=int, default=200)
-    parser.add_argument("--train-calls", type=int, default=8)
-    parser.add_argument("--threads", type=int, default=1)
+    add_numbers(parser, batch=256, pixel_batch=32, rounds=5, infer_calls=200, train_calls=8, threads=1)
     parser.add_argument("--out", default="arsq_cost")
     args = parser.parse_args()
     th.set_num_threads(args.threads)

@@ -35,7 +35,7 @@ import torch as th
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
 
-from _shared import RESULTS, run_meta, write_json  # noqa: E402
+from _shared import RESULTS, add_numbers, run_meta, write_json  # noqa: E402
 from one_step import OneStepEnv, constant_obs, error_analysis_reward, one_step_episodes, uniform_dataset  # noqa: E402
 
 from sb3_c2f import ARSQ, CQN  # noqa: E402
@@ -93,15 +93,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
-    parser.add_argument("--levels", type=int, default=3)
-    parser.add_argument("--bins", type=int, default=5)
-    parser.add_argument("--alpha", type=float, default=0.01)
-    parser.add_argument("--updates", type=int, default=2000)
-    parser.add_argument("--batch-size", type=int, default=256)
-    parser.add_argument("--lr", type=float, default=1e-3)
+    add_numbers(parser, levels=3, bins=5, alpha=0.01, updates=2000, batch_size=256, lr=1e-3)
     parser.add_argument("--net-arch", type=int, nargs="+", default=[256, 256])
-    parser.add_argument("--n-train", type=int, default=2000)
-    parser.add_argument("--n-test", type=int, default=1000)
+    add_numbers(parser, n_train=2000, n_test=1000)
     parser.add_argument("--out", default="arsq_error_analysis")
     args = parser.parse_args()
     th.set_num_threads(1)

@@ -34,6 +34,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np
 import torch as th
+from _shared import add_numbers
 
 RESULTS = Path(__file__).parent / "results"
 #: Settings that every run of one results file shares.
@@ -186,10 +187,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--tasks", nargs="+", default=None, help="default: every c2f_envs.list_tasks()")
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
-    parser.add_argument("--demos", type=int, default=10)
-    parser.add_argument("--updates", type=int, default=3000)
-    parser.add_argument("--batch-size", type=int, default=256)
-    parser.add_argument("--learning-rate", type=float, default=1e-3)
+    add_numbers(parser, demos=10, updates=3000, batch_size=256, learning_rate=1e-3)
     parser.add_argument("--net-arch", type=int, nargs="+", default=[256, 256])
     parser.add_argument("--eval-episodes", type=int, default=25)
     parser.add_argument("--threshold", type=float, default=0.5, help="BC success below which a task is 'open'")

@@ -49,7 +49,7 @@ import os
 import statistics
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Sequence
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -417,6 +417,11 @@ def floor(limits: dict[str, float], update: dict[str, Any], gemm_size: int) -> d
 # --- report -------------------------------------------------------------------------------------
 
 
+def table(header: Sequence[str], rows: Iterable[Sequence[str]]) -> list[str]:
+    """The lines of a Markdown table: ``header``, its rule, then one line a row of cells."""
+    return ["| " + " | ".join(cells) + " |" for cells in (header, ["---"] * len(header), *rows)]
+
+
 def markdown(results: dict[str, Any]) -> str:
     meta = results["meta"]
     hw = meta["hardware"]
@@ -431,9 +436,8 @@ def markdown(results: dict[str, Any]) -> str:
         "",
     ]
     if "limits" in results:
-        lines += ["## The device's limits", "", "| workload | GFLOP/s |", "| --- | --- |"]
-        lines += [f"| {k.replace('_gflops', '')} | {v:.0f} |" for k, v in results["limits"].items()]
-        lines.append("")
+        rows = [(k.replace("_gflops", ""), f"{v:.0f}") for k, v in results["limits"].items()]
+        lines += ["## The device's limits", "", *table(("workload", "GFLOP/s"), rows), ""]
     if "update" in results:
         u = results["update"]
         lines += [
@@ -456,9 +460,7 @@ def markdown(results: dict[str, Any]) -> str:
                 f"{rate[f'{key}/bf16']:.0f}" if bf16 else "",
             ]
             lines.append(f"| {key} | " + " | ".join(cells) + " |")
-        lines += ["", "| ratio | value |", "| --- | --- |"]
-        lines += [f"| {k} | {v:.2f}x |" for k, v in u["ratios"].items()]
-        lines.append("")
+        lines += ["", *table(("ratio", "value"), [(k, f"{v:.2f}x") for k, v in u["ratios"].items()]), ""]
     if "floor" in results:
         f = results["floor"]
         lines += [
@@ -500,23 +502,19 @@ def markdown(results: dict[str, Any]) -> str:
         lines += [
             f"## learn() throughput on {t['task']} (state, zoo configs, {t['steps']} steps)",
             "",
-            "| algorithm | env steps/s |",
-            "| --- | --- |",
+            *table(("algorithm", "env steps/s"), [(k, f"{v:.2f}") for k, v in t["steps_per_second"].items()]),
+            "",
         ]
-        lines += [f"| {k} | {v:.2f} |" for k, v in t["steps_per_second"].items()]
-        lines.append("")
     if "profile" in results:
         lines += ["## Where the time of one update goes (profiler self time, ms)", ""]
         for key, p in results["profile"].items():
             lines.append(f"**{key}** ({p['wall_ms_profiled']:.0f} ms per update under the profiler):")
             lines.append("")
-            lines += ["| kind | ms | share |", "| --- | --- | --- |"]
             total = sum(p["ms_by_kind"].values())
-            lines += [
-                f"| {k} | {v:.1f} | {v / total:.0%} |"
-                for k, v in sorted(p["ms_by_kind"].items(), key=lambda kv: -kv[1])
+            shares = [
+                (k, f"{v:.1f}", f"{v / total:.0%}") for k, v in sorted(p["ms_by_kind"].items(), key=lambda kv: -kv[1])
             ]
-            lines.append("")
+            lines += [*table(("kind", "ms", "share"), shares), ""]
     return "\n".join(lines)
 
 

@@ -44,6 +44,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import gymnasium as gym
 import numpy as np
 import torch as th
+from _shared import add_numbers
 from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
@@ -668,11 +669,7 @@ def write_markdown(path: Path, out: dict[str, Any]) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--task", default="C2F/MW-reach-v3")  # has a free object to fling
-    parser.add_argument("--steps", type=int, default=10_000)
-    parser.add_argument("--faults", type=int, default=20)
-    parser.add_argument("--demos", type=int, default=5)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--cost-rounds", type=int, default=20)
+    add_numbers(parser, steps=10_000, faults=20, demos=5, seed=0, cost_rounds=20)
     parser.add_argument("--out", default=str(RESULTS / "fault_injection"))
     args = parser.parse_args()
     th.set_num_threads(1)

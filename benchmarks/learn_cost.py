@@ -35,6 +35,7 @@ from typing import Any
 
 import gymnasium as gym
 import torch as th
+from _shared import add_numbers
 
 import c2f_envs
 import sb3_c2f.arsq.policies as arsq_policies
@@ -208,13 +209,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="C2F/MW-pick-place-v3")
     parser.add_argument("--algos", nargs="+", default=["cqn", "arsq"], choices=sorted(ALGOS))
-    parser.add_argument("--demos", type=int, default=10)
-    parser.add_argument("--batch", type=int, default=128)
-    parser.add_argument("--width", type=int, default=256)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--warmup", type=int, default=200)
-    parser.add_argument("--chunk", type=int, default=400)
-    parser.add_argument("--chunks", type=int, default=5)
+    add_numbers(parser, demos=10, batch=128, width=256, seed=0, warmup=200, chunk=400, chunks=5)
     parser.add_argument("--ref-every", type=int, default=50, help="env steps between reference timings")
     parser.add_argument("--parts-n", type=int, default=20, help="updates timed alone (5x as many predicts/steps)")
     parser.add_argument("--max-growth", type=float, default=1.2)

@@ -90,21 +90,27 @@ def success_curve(model: CQN, env_id: str, seed: int, args: argparse.Namespace) 
     return curve
 
 
-def run_finereach(seed: int, levels: int, bins: int, args: argparse.Namespace) -> dict[str, Any]:
-    env_id = "C2F/FineReach-v0"
-    model = demo_cqn(env_id, toy.fine_reach_demos(args.demos, seed=1000 * seed), seed, levels=levels, bins=bins)
+def timed_curve(
+    model: CQN, env_id: str, seed: int, args: argparse.Namespace, pretrain_steps: int | None = None
+) -> dict[str, Any]:
+    """The timed part of a demo run (FineReach, Meta-World) and its result: ``pretrain_steps`` offline updates
+    (``None``: no pretraining), then the success curve; ``wall_s`` counts both."""
     start = time.perf_counter()
-    model.pretrain(args.pretrain_steps)
+    if pretrain_steps is not None:
+        model.pretrain(pretrain_steps)
     curve = success_curve(model, env_id, seed, args)
     return {
-        "seed": seed,
-        "levels": levels,
-        "bins": bins,
         "curve": curve,
         "final_success": curve[-1]["success"],
         "wall_s": round(time.perf_counter() - start, 1),
         "relabelled_episodes": model.replay_buffer.n_relabelled,
     }
+
+
+def run_finereach(seed: int, levels: int, bins: int, args: argparse.Namespace) -> dict[str, Any]:
+    env_id = "C2F/FineReach-v0"
+    model = demo_cqn(env_id, toy.fine_reach_demos(args.demos, seed=1000 * seed), seed, levels=levels, bins=bins)
+    return {"seed": seed, "levels": levels, "bins": bins, **timed_curve(model, env_id, seed, args, args.pretrain_steps)}
 
 
 def precision_success(model: CQN, n_targets: int, env_kwargs: dict[str, Any]) -> float:
@@ -158,16 +164,7 @@ def run_metaworld(env_id: str, seed: int, args: argparse.Namespace) -> dict[str,
 
     demos = c2f_envs.generate_demos(env_id, args.demos, seed=1000 * (seed + 1))
     model = demo_cqn(env_id, demos, seed, **json.loads(args.cqn_kwargs))
-    start = time.perf_counter()
-    curve = success_curve(model, env_id, seed, args)
-    return {
-        "env_id": env_id,
-        "seed": seed,
-        "curve": curve,
-        "final_success": curve[-1]["success"],
-        "wall_s": round(time.perf_counter() - start, 1),
-        "relabelled_episodes": model.replay_buffer.n_relabelled,
-    }
+    return {"env_id": env_id, "seed": seed, **timed_curve(model, env_id, seed, args)}
 
 
 def run_pendulum(seed: int, args: argparse.Namespace) -> dict[str, Any]:

@@ -23,20 +23,14 @@ import time
 from pathlib import Path
 
 import torch as th
+from _shared import add_numbers
 
 RESULTS = Path(__file__).parent / "results"
 
 
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--rows", type=int, default=256)
-    p.add_argument("--levels", type=int, default=3)
-    p.add_argument("--dims", type=int, default=4)
-    p.add_argument("--bins", type=int, default=5)
-    p.add_argument("--atoms", type=int, default=51)
-    p.add_argument("--hidden", type=int, default=256)
-    p.add_argument("--repeats", type=int, default=10)
+    add_numbers(p, threads=1, rows=256, levels=3, dims=4, bins=5, atoms=51, hidden=256, repeats=10)
     p.add_argument("--out", default=str(RESULTS / "taken_bin_head.json"))
     a = p.parse_args(argv)
     th.set_num_threads(a.threads)
