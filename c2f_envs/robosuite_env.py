@@ -6,28 +6,22 @@ stays cheap.
 
 from __future__ import annotations
 
-import atexit
 import logging
-import os
 import sys
-import weakref
 from collections.abc import Sequence
-from typing import Any, SupportsFloat
+from typing import Any
 
-import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
-from c2f_envs.metaworld_env import (
-    CONTROL_MODES,
-    OBS_MODES,
-    PROPRIO_KEY,
-    REWARD_MODES,
-    SimFaultDetector,
-    _import_mujoco,
-    _valid_choice,
-    fault_step,
-)
+# Re-exported: these names were importable from here before c2f_envs.base held them.
+from c2f_envs.base import CONTROL_MODES as CONTROL_MODES
+from c2f_envs.base import OBS_MODES as OBS_MODES
+from c2f_envs.base import PROPRIO_DIM as PROPRIO_DIM
+from c2f_envs.base import PROPRIO_KEY as PROPRIO_KEY
+from c2f_envs.base import REWARD_MODES as REWARD_MODES
+from c2f_envs.base import C2FEnv, _valid_choice
+from c2f_envs.base import SimFaultDetector as SimFaultDetector
+from c2f_envs.base import fault_step as fault_step
 
 #: robosuite environments of the suite (single Panda arm; Wipe and the two-arm tasks are left out).
 RS_TASK_NAMES = (
@@ -40,8 +34,6 @@ RS_TASK_NAMES = (
 )
 #: Cameras of robosuite's single-arm scenes (``sideview`` is missing from the PickPlace scenes).
 CAMERAS = ("agentview", "frontview", "birdview", "sideview", "robot0_robotview", "robot0_eye_in_hand")
-#: The proprioceptive vector: 7 joint positions and the gripper opening.
-PROPRIO_DIM = 8
 #: Eef position (3) and quaternion (4, xyzw as robosuite gives it) follow the proprioceptive part.
 EEF_DIM = 7
 #: Width of the Panda gripper when fully open (two fingers of 4 cm travel each), for the opening in [0, 1].
@@ -49,14 +41,6 @@ _GRIPPER_TRAVEL = 0.08
 #: Bound of the eef and object-state entries of the state observation (m, rad, or unitless).
 _SCENE_BOUND = 10.0
 _LOGGER_NAME = "robosuite_logs"
-
-#: Envs holding an OpenGL renderer: closed at exit, before MuJoCo's own exit hook terminates EGL.
-_OPEN_RENDERERS: weakref.WeakSet[RobosuiteC2FEnv] = weakref.WeakSet()
-
-
-def _close_renderers() -> None:
-    for env in list(_OPEN_RENDERERS):
-        env._close_renderer()
 
 
 class _DropBelowError(logging.Filter):
@@ -148,7 +132,7 @@ def _controller_config(robosuite: Any, control: str) -> dict[str, Any]:
     return config
 
 
-class RobosuiteC2FEnv(gym.Env):
+class RobosuiteC2FEnv(C2FEnv):
     """One robosuite task with the Panda arm, a sparse (or dense) reward, joint-delta or OSC control and pixels.
 
     Reward (``reward="sparse"``, the default) is ``1.0`` on the step the task succeeds (robosuite's
@@ -161,12 +145,6 @@ class RobosuiteC2FEnv(gym.Env):
     Time limits come from the registration (:data:`c2f_envs.tasks.RS_TASKS`), not from this class.
 
     :param task: robosuite environment name, one of :data:`RS_TASK_NAMES`.
-    :param control: ``"joint_delta"`` (default): 8-d action in [-1, 1], 7 arm joint-target deltas scaled
-        by ``max_joint_delta`` rad and the gripper (+1 closes, -1 opens, at robosuite's gripper speed); the
-        arm is driven by computed-torque PD control (robosuite's JOINT_POSITION law, gravity compensated,
-        torques clipped to the Panda's actuator limits) towards accumulated joint targets. ``"ee_delta"``:
-        robosuite's OSC_POSE controller, 7-d action (eef position delta of up to 5 cm, axis-angle rotation
-        delta of up to 0.5 rad, gripper), robosuite's own stepping.
     :param obs: ``"state"`` (default): a float32 vector ``[7 joint positions, gripper opening, eef
         position (3), eef quaternion (4), robosuite's object-state vector]``; ``"pixels"``: a Dict of one
         uint8 ``(image_size, image_size, 3)`` image per camera; ``"pixels+state"``: the same Dict plus
@@ -175,6 +153,15 @@ class RobosuiteC2FEnv(gym.Env):
         (the PickPlace scenes have no ``sideview``).
     :param image_size: height and width of each image in pixels (default 84).
     :param render_mode: ``None`` or ``"rgb_array"`` (``render()`` returns the first camera's image).
+    :param render_mesh_cell: grid cell (m) for coarsening the visual meshes before the first render (see
+        :func:`simplify_meshes`); ``0`` renders the original meshes (2-3x slower on a CPU).
+    :param reward: ``"sparse"`` (default) or ``"dense"`` (see above).
+    :param control: ``"joint_delta"`` (default): 8-d action in [-1, 1], 7 arm joint-target deltas scaled
+        by ``max_joint_delta`` rad and the gripper (+1 closes, -1 opens, at robosuite's gripper speed); the
+        arm is driven by computed-torque PD control (robosuite's JOINT_POSITION law, gravity compensated,
+        torques clipped to the Panda's actuator limits) towards accumulated joint targets. ``"ee_delta"``:
+        robosuite's OSC_POSE controller, 7-d action (eef position delta of up to 5 cm, axis-angle rotation
+        delta of up to 0.5 rad, gripper), robosuite's own stepping.
     :param max_joint_delta: largest joint-target change per step, in rad, for an action of magnitude 1.
     :param kp: stiffness of the joint PD law in 1/s^2 (the torque is ``M (kp e + kd de) + bias``, ``kd =
         2 sqrt(kp)``, critical damping).
@@ -182,11 +169,8 @@ class RobosuiteC2FEnv(gym.Env):
     :param feedforward: move the PD set-point along a ramp through the step with the matching velocity
         feed-forward (default), instead of a step change at the start of the step.
     :param joint_limit_margin: how far (rad) a target may lie beyond a joint's range.
-    :param render_mesh_cell: grid cell (m) for coarsening the visual meshes before the first render (see
-        :func:`simplify_meshes`); ``0`` renders the original meshes (2-3x slower on a CPU).
-    :param reward: ``"sparse"`` (default) or ``"dense"`` (see above).
 
-    A step whose simulation goes unstable (see :class:`c2f_envs.metaworld_env.SimFaultDetector`; a
+    A step whose simulation goes unstable (see :class:`c2f_envs.base.SimFaultDetector`; a
     ``mujoco.FatalError`` too) returns the previous observation, reward 0, ``truncated=True`` and
     ``info["sim_error"]`` (the cause), and resets the physics; the next call must be ``reset()``.
     ``n_sim_errors`` counts such steps.
@@ -198,71 +182,39 @@ class RobosuiteC2FEnv(gym.Env):
         self,
         task: str,
         *,
-        control: str = "joint_delta",
         obs: str = "state",
         cameras: Sequence[str] | str = ("agentview",),
         image_size: int = 84,
         render_mode: str | None = None,
+        render_mesh_cell: float = 0.008,
+        reward: str = "sparse",
+        control: str = "joint_delta",
         max_joint_delta: float = 0.05,
         kp: float = 1000.0,
         max_tracking_error: float = 0.25,
         feedforward: bool = True,
         joint_limit_margin: float = 0.0,
-        render_mesh_cell: float = 0.008,
-        reward: str = "sparse",
     ) -> None:
-        super().__init__()
         _valid_choice("task", task, RS_TASK_NAMES)
-        _valid_choice("control", control, CONTROL_MODES)
-        _valid_choice("obs", obs, OBS_MODES)
-        _valid_choice("reward", reward, REWARD_MODES)
-        self.reward_mode = reward
-        _valid_choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
-        cameras = (cameras,) if isinstance(cameras, str) else tuple(cameras)
-        if not cameras:
-            raise ValueError(f"cameras must name at least one camera of {', '.join(CAMERAS)}")
-        for cam in cameras:
-            _valid_choice("camera", cam, CAMERAS)
-        if len(set(cameras)) != len(cameras):
-            raise ValueError(f"cameras must not repeat a camera: {cameras}")
-        if int(image_size) != image_size or image_size <= 0:
-            raise ValueError(f"image_size must be a positive int, got {image_size!r}")
-        if min(max_joint_delta, kp, max_tracking_error) <= 0 or min(joint_limit_margin, render_mesh_cell) < 0:
-            raise ValueError(
-                "max_joint_delta, kp and max_tracking_error must be > 0, joint_limit_margin and render_mesh_cell >= 0"
-            )
-
-        self._mujoco = _import_mujoco()
+        super().__init__(
+            task=task,
+            suite_options={"render_mesh_cell": render_mesh_cell},
+            obs=obs,
+            cameras=cameras,
+            camera_choices=CAMERAS,
+            image_size=image_size,
+            render_mode=render_mode,
+            reward=reward,
+            control=control,
+            max_joint_delta=max_joint_delta,
+            kp=kp,
+            max_tracking_error=max_tracking_error,
+            feedforward=feedforward,
+            joint_limit_margin=joint_limit_margin,
+        )
         robosuite = _import_robosuite()
-        self.task = task
-        self.control = control
-        self.obs_mode = obs
-        self.cameras = cameras
-        self.image_size = int(image_size)
-        self.render_mode = render_mode
-        self.max_joint_delta = float(max_joint_delta)
-        self.kp = float(kp)
         self.kd = 2.0 * float(np.sqrt(kp))
-        self.max_tracking_error = float(max_tracking_error)
-        self.feedforward = bool(feedforward)
-        self.joint_limit_margin = float(joint_limit_margin)
         self.render_mesh_cell = float(render_mesh_cell)
-        #: The constructor arguments, for making copies of this env (e.g. for demo planning).
-        self.init_kwargs: dict[str, Any] = {
-            "task": task,
-            "control": control,
-            "obs": obs,
-            "cameras": cameras,
-            "image_size": self.image_size,
-            "render_mode": render_mode,
-            "max_joint_delta": self.max_joint_delta,
-            "kp": self.kp,
-            "max_tracking_error": self.max_tracking_error,
-            "feedforward": self.feedforward,
-            "joint_limit_margin": self.joint_limit_margin,
-            "render_mesh_cell": self.render_mesh_cell,
-            "reward": reward,
-        }
 
         self._rs = robosuite.make(
             task,
@@ -284,7 +236,7 @@ class RobosuiteC2FEnv(gym.Env):
         self.model = self._rs.sim.model._model
         self.data = self._rs.sim.data._data
         scene_cameras = tuple(self.model.camera(i).name for i in range(self.model.ncam))
-        for cam in cameras:
+        for cam in self.cameras:
             _valid_choice(f"camera (of the {task} scene)", cam, tuple(c for c in CAMERAS if c in scene_cameras))
 
         robot = self._rs.robots[0]
@@ -310,89 +262,32 @@ class RobosuiteC2FEnv(gym.Env):
         self._target = np.zeros(len(self._arm_qpos))
         self._mass = np.zeros((model.nv, model.nv))
         self._arm_block = np.ix_(self._arm_dof, self._arm_dof)
-        self._renderer: Any = None
         self._scene_option: Any = None
-        self.sim_faults = SimFaultDetector(self._mujoco, self.data)
-        #: Steps that ended in a simulator fault since the env was made.
-        self.n_sim_errors = 0
-        self._faulted: str | None = None
-        self._last_obs: Any = None
-
-        n_arm = len(self._arm_qpos)
-        act_dim = n_arm + 1 if control == "joint_delta" else int(self._rs.action_dim)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(act_dim,), dtype=np.float32)
+        act_dim = len(self._arm_qpos) + 1 if control == "joint_delta" else int(self._rs.action_dim)
 
         self._rs.reset()
         object_dim = len(self._object_state())
-        proprio_low = np.concatenate([self._joint_low, [0.0]]).astype(np.float32)
-        proprio_high = np.concatenate([self._joint_high, [1.0]]).astype(np.float32)
         # Positions, quaternions, offsets and hinge angles of the scene all lie well within +-10.
         scene = np.full(EEF_DIM + object_dim, _SCENE_BOUND, dtype=np.float32)
-        self._state_low = np.concatenate([proprio_low, -scene]).astype(np.float32)
-        self._state_high = np.concatenate([proprio_high, scene]).astype(np.float32)
-        if obs == "state":
-            self.observation_space = spaces.Box(self._state_low, self._state_high, dtype=np.float32)
-        else:
-            image_space = spaces.Box(0, 255, shape=(self.image_size, self.image_size, 3), dtype=np.uint8)
-            obs_spaces: dict[str, spaces.Space] = {cam: image_space for cam in cameras}
-            if obs == "pixels+state":
-                obs_spaces[PROPRIO_KEY] = spaces.Box(proprio_low, proprio_high, dtype=np.float32)
-            self.observation_space = spaces.Dict(obs_spaces)
-            self._renderer = self._make_renderer()
+        self._finish_init(act_dim, -scene, scene)
 
     # ------------------------------------------------------------------ rendering
     def _make_renderer(self) -> Any:
-        mujoco, model = self._mujoco, self.model
-        # Anti-aliasing, shadows and reflections cost several times the frame on a CPU (llvmpipe) for no
-        # visible gain at 84x84; the mesh detail is most of what remains. All before the first render: the
-        # renderer uploads the model once, and soft resets keep these edits.
-        model.vis.quality.offsamples = 0
-        model.light_castshadow[:] = 0
-        model.mat_reflectance[:] = 0
+        # With anti-aliasing, shadows and reflections off, the mesh detail is most of a CPU frame's cost;
+        # coarsened, like those, before the renderer uploads the model (soft resets keep the edit).
         if self.render_mesh_cell > 0:
-            simplify_meshes(model, self.render_mesh_cell)
-        size = self.image_size
-        model.vis.global_.offwidth = max(model.vis.global_.offwidth, size)
-        model.vis.global_.offheight = max(model.vis.global_.offheight, size)
-        try:
-            renderer = mujoco.Renderer(model, height=size, width=size)
-        except Exception as exc:
-            backend = os.environ.get("MUJOCO_GL", "<unset>")
-            raise RuntimeError(
-                f"Could not create an offscreen MuJoCo renderer with MUJOCO_GL={backend} ({exc}). Pixel "
-                "observations need a headless OpenGL backend: set MUJOCO_GL=egl (Debian package libegl1, "
-                "plus libgl1-mesa-dri for a CPU) or MUJOCO_GL=osmesa (Debian package libosmesa6) in the "
-                "environment before mujoco is first imported."
-            ) from exc
+            simplify_meshes(self.model, self.render_mesh_cell)
+        renderer = super()._make_renderer()
         # Visual meshes only, as robosuite's own renderer draws them (group 0 holds the collision meshes).
-        self._scene_option = mujoco.MjvOption()
+        self._scene_option = self._mujoco.MjvOption()
         self._scene_option.geomgroup[0] = 0
-        if not _OPEN_RENDERERS:
-            # Registered after MuJoCo's GL hooks, so it runs before them (exit hooks run last-in first-out).
-            atexit.unregister(_close_renderers)
-            atexit.register(_close_renderers)
-        _OPEN_RENDERERS.add(self)
         return renderer
-
-    def _close_renderer(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-        _OPEN_RENDERERS.discard(self)
 
     def _render_camera(self, camera: str) -> np.ndarray:
         # mujoco.Renderer returns rows top-down already; robosuite's own renderer returns them bottom-up
         # (its images need a [::-1]), which this env does not use.
         self._renderer.update_scene(self.data, camera=camera, scene_option=self._scene_option)
         return self._renderer.render()
-
-    def render(self) -> np.ndarray | None:
-        """Return the first camera's uint8 image when ``render_mode="rgb_array"``, else ``None``."""
-        if self.render_mode != "rgb_array":
-            return None
-        if self._renderer is None:
-            self._renderer = self._make_renderer()
-        return self._render_camera(self.cameras[0])
 
     # ------------------------------------------------------------------ observations
     def _object_state(self) -> np.ndarray:
@@ -405,20 +300,12 @@ class RobosuiteC2FEnv(gym.Env):
         ]
         return np.concatenate(values).astype(np.float64) if values else np.zeros(0)
 
-    def _proprio(self) -> np.ndarray:
+    def _gripper_opening(self) -> float:
         fingers = self.data.qpos[self._grip_qpos]
-        opening = (fingers[0] - fingers[1]) / _GRIPPER_TRAVEL
-        return np.append(self.data.qpos[self._arm_qpos], opening).astype(np.float32)
+        return (fingers[0] - fingers[1]) / _GRIPPER_TRAVEL
 
-    def _get_obs(self) -> np.ndarray | dict[str, np.ndarray]:
-        proprio = np.clip(self._proprio(), self._state_low[:PROPRIO_DIM], self._state_high[:PROPRIO_DIM])
-        if self.obs_mode == "state":
-            scene = np.concatenate([self.eef_position, self._eef_quat(), self._object_state()])
-            return np.concatenate([proprio, np.clip(scene, -_SCENE_BOUND, _SCENE_BOUND).astype(np.float32)])
-        out: dict[str, np.ndarray] = {cam: self._render_camera(cam) for cam in self.cameras}
-        if self.obs_mode == "pixels+state":
-            out[PROPRIO_KEY] = proprio
-        return out
+    def _scene_state(self) -> np.ndarray:
+        return np.concatenate([self.eef_position, self._eef_quat(), self._object_state()])
 
     def _eef_quat(self) -> np.ndarray:
         quat = np.zeros(4)
@@ -429,16 +316,6 @@ class RobosuiteC2FEnv(gym.Env):
     def robosuite_env(self) -> Any:
         """The wrapped robosuite environment (for scripted experts and inspection)."""
         return self._rs
-
-    @property
-    def joint_positions(self) -> np.ndarray:
-        """Measured positions of the 7 arm joints (rad)."""
-        return self.data.qpos[self._arm_qpos].copy()
-
-    @property
-    def joint_targets(self) -> np.ndarray:
-        """Current joint targets of the PD controller (rad); only meaningful with ``control="joint_delta"``."""
-        return self._target.copy()
 
     @property
     def eef_position(self) -> np.ndarray:
@@ -463,78 +340,46 @@ class RobosuiteC2FEnv(gym.Env):
         return self._joint_low.copy(), self._joint_high.copy()
 
     # ------------------------------------------------------------------ gym API
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[np.ndarray | dict[str, np.ndarray], dict[str, Any]]:
-        """Reset the task; placements and initial joint noise come from ``np_random`` (seeded by ``seed``)."""
-        super().reset(seed=seed)
-        # robosuite's samplers and robot reset share the env's Generator object: reseed it in place.
+    def _reset_sim(self) -> None:
+        # Placements and the initial joint noise: robosuite's samplers and robot reset share the env's
+        # Generator object, reseeded in place from np_random.
         child = np.random.default_rng(self.np_random.integers(2**63))
         self._rs.rng.bit_generator.state = child.bit_generator.state
         self._rs.reset()
         self._target = self.data.qpos[self._arm_qpos].copy()
-        self.sim_faults.clear()
-        self._faulted = None
-        self._last_obs = self._get_obs()
-        return self._last_obs, {"is_success": False}
 
-    def step(
-        self, action: np.ndarray
-    ) -> tuple[np.ndarray | dict[str, np.ndarray], SupportsFloat, bool, bool, dict[str, Any]]:
-        """Apply one action (20 Hz: 25 physics steps of 2 ms) and return the reward (``reward`` mode)."""
-        action = np.asarray(action, dtype=np.float64)
-        if action.shape != self.action_space.shape:
-            raise ValueError(f"Expected an action of shape {self.action_space.shape}, got {action.shape}")
-        if self._faulted is not None:
-            raise RuntimeError(f"The last step ended in a simulator fault ({self._faulted}): call reset() first")
-        action = np.clip(action, -1.0, 1.0)
-        try:
-            if self.control == "ee_delta":
-                self._rs.step(action)
-            else:
-                self._joint_step(action)
-            fault = self.sim_faults.check()
-        except self._mujoco.FatalError as exc:
-            fault = f"MuJoCo error: {exc}"
-        if fault is not None:
-            return fault_step(self, fault)
-        success = bool(self._rs._check_success())
-        self._last_obs = self._get_obs()
-        if self.reward_mode == "dense":
-            # robosuite's staged, shaped reward of the task (reward_shaping=True, scaled to at most 1 per step).
-            return self._last_obs, float(self._rs.reward(action)), False, False, {"is_success": success}
-        return self._last_obs, float(success), success, False, {"is_success": success}
+    def _physics_step(self, action: np.ndarray) -> None:
+        """One step at 20 Hz (25 physics steps of 2 ms): robosuite's own (``ee_delta``) or the joint controller's."""
+        if self.control == "ee_delta":
+            self._rs.step(action)
+        else:
+            self._joint_step(action)
+
+    def _evaluate(self, action: np.ndarray, outcome: Any) -> bool:
+        return bool(self._rs._check_success())
+
+    def _shaped_reward(self, action: np.ndarray) -> float:
+        # robosuite's staged, shaped reward of the task (reward_shaping=True, scaled to at most 1 per step).
+        return float(self._rs.reward(action))
 
     def _joint_step(self, action: np.ndarray) -> None:
         # robosuite's own step runs its controller stack in Python at every 2 ms substep (~75% of a step);
         # this loop applies the same computed-torque law directly, 3-4x faster.
-        mujoco, model, data = self._mujoco, self.model, self.data
-        q = data.qpos[self._arm_qpos]
-        start = self._target
-        target = start + action[:7] * self.max_joint_delta
-        target = np.clip(target, q - self.max_tracking_error, q + self.max_tracking_error)
-        target = np.clip(target, self._joint_low - self.joint_limit_margin, self._joint_high + self.joint_limit_margin)
-        self._target = target
         # The gripper command moves robosuite's gripper state (its speed per step), as its GRIP controller does.
         grip = self._gripper.format_action(action[7:8])
-        data.ctrl[self._grip_act] = self._grip_bias + self._grip_weight * grip
-        n_sub = self._n_substeps
-        velocity = (target - start) / (n_sub * model.opt.timestep) if self.feedforward else np.zeros(len(target))
-        arm, arm_block = self._arm_dof, self._arm_block
-        for k in range(n_sub):
-            mujoco.mj_step1(model, data)
-            setpoint = start + (target - start) * ((k + 1) / n_sub) if self.feedforward else target
-            accel = self.kp * (setpoint - data.qpos[self._arm_qpos]) + self.kd * (velocity - data.qvel[arm])
-            mujoco.mj_fullM(model, self._mass, data.qM)
-            torque = self._mass[arm_block] @ accel + data.qfrc_bias[arm]
-            # np.minimum/maximum: np.clip costs more than the physics on 7-vectors.
-            data.ctrl[self._arm_act] = np.minimum(np.maximum(torque, self._torque_low), self._torque_high)
-            mujoco.mj_step2(model, data)
+        self.data.ctrl[self._grip_act] = self._grip_bias + self._grip_weight * grip
+        self._drive_arm(action)
         self._rs.timestep += 1
         self._rs.cur_time += self._rs.control_timestep
 
-    def close(self) -> None:
-        """Free the renderer and the simulation."""
-        self._close_renderer()
+    def _apply_arm_torque(self, setpoint: np.ndarray, velocity: np.ndarray) -> None:
+        # robosuite's JOINT_POSITION law: torque = M (kp e + kd de) + bias, clipped to the actuators' range.
+        data, arm = self.data, self._arm_dof
+        accel = self.kp * (setpoint - data.qpos[self._arm_qpos]) + self.kd * (velocity - data.qvel[arm])
+        self._mujoco.mj_fullM(self.model, self._mass, data.qM)
+        torque = self._mass[self._arm_block] @ accel + data.qfrc_bias[arm]
+        # np.minimum/maximum: np.clip costs more than the physics on 7-vectors.
+        data.ctrl[self._arm_act] = np.minimum(np.maximum(torque, self._torque_low), self._torque_high)
+
+    def _close_sim(self) -> None:
         self._rs.close()
-        super().close()

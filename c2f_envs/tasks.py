@@ -6,29 +6,47 @@ This module is import-light: it only holds data (no MuJoCo, no Meta-World).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, ClassVar
 
 #: Namespace of every registered id: ``C2F/MW-<meta-world task without -v3>-v3``.
 ID_PREFIX = "C2F/MW-"
 
 
+class _SuiteTaskSpec:
+    """What the task specs of the simulator suites share: frozen dataclasses of the task's name in its
+    simulator, ``max_episode_steps`` and ``category``, registered under an id made from the name.
+
+    A subclass gives its id as a :meth:`str.format` template of the spec, e.g.
+    ``class TaskSpec(_SuiteTaskSpec, id_template=ID_PREFIX + "{0.mw_name}")``.
+
+    :param max_episode_steps: time limit of the registered env, derived from the scripted expert's
+        episode lengths (see ``benchmarks/envs_demo_success.py --unlimited``, with ``--suite robosuite``
+        for robosuite).
+    :param category: a short label grouping the task with similar RLBench tasks.
+    """
+
+    _id_template: ClassVar[str]
+
+    def __init_subclass__(cls, id_template: str, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        cls._id_template = id_template
+
+    @property
+    def env_id(self) -> str:
+        """The Gymnasium id under which the task is registered."""
+        return self._id_template.format(self)
+
+
 @dataclass(frozen=True)
-class TaskSpec:
-    """One task of the suite.
+class TaskSpec(_SuiteTaskSpec, id_template=ID_PREFIX + "{0.mw_name}"):
+    """One Meta-World task of the suite (``max_episode_steps`` and ``category``: see :class:`_SuiteTaskSpec`).
 
     :param mw_name: the Meta-World v3 environment name (e.g. ``"drawer-open-v3"``).
-    :param max_episode_steps: time limit of the registered env, derived from the scripted expert's
-        episode lengths (see ``benchmarks/envs_demo_success.py --unlimited``).
-    :param category: a short label grouping the task with similar RLBench tasks.
     """
 
     mw_name: str
     max_episode_steps: int
     category: str
-
-    @property
-    def env_id(self) -> str:
-        """The Gymnasium id under which the task is registered."""
-        return ID_PREFIX + self.mw_name
 
 
 # Episode limits: 1.5 x the longest successful scripted demo over seeds 0-49 in either control mode, rounded up
@@ -74,34 +92,26 @@ RS_ID_PREFIX = "C2F/RS-"
 
 
 @dataclass(frozen=True)
-class RobosuiteTaskSpec:
-    """One robosuite task of the suite (Panda arm).
+class RobosuiteTaskSpec(_SuiteTaskSpec, id_template=RS_ID_PREFIX + "{0.rs_name}-v0"):
+    """One robosuite task of the suite, Panda arm, 20 steps per second (the other fields: :class:`_SuiteTaskSpec`).
 
     :param rs_name: the robosuite environment name (e.g. ``"Lift"``).
-    :param max_episode_steps: time limit of the registered env (20 steps per second), derived from the
-        scripted expert's episode lengths (see ``benchmarks/envs_demo_success.py --suite robosuite --unlimited``).
-    :param category: a short label grouping the task with similar RLBench tasks.
     """
 
     rs_name: str
     max_episode_steps: int
     category: str
 
-    @property
-    def env_id(self) -> str:
-        """The Gymnasium id under which the task is registered."""
-        return f"{RS_ID_PREFIX}{self.rs_name}-v0"
-
 
 # Episode limits: 1.5 x the longest successful scripted demo over seeds 0-49 in either control mode, rounded up
 # to a multiple of 10 (measured by `benchmarks/envs_demo_success.py --suite robosuite --unlimited`; see docs/envs.md).
 _RS_TASKS: tuple[RobosuiteTaskSpec, ...] = (
-    RobosuiteTaskSpec("Lift", 60, "pick-and-lift"),
-    RobosuiteTaskSpec("Stack", 150, "stacking"),
-    RobosuiteTaskSpec("Door", 190, "door"),
-    RobosuiteTaskSpec("PickPlaceCan", 300, "pick-and-place"),
-    RobosuiteTaskSpec("NutAssemblyRound", 290, "assembly"),
-    RobosuiteTaskSpec("NutAssemblySquare", 320, "assembly"),
+    RobosuiteTaskSpec("Lift", max_episode_steps=60, category="pick-and-lift"),
+    RobosuiteTaskSpec("Stack", max_episode_steps=150, category="stacking"),
+    RobosuiteTaskSpec("Door", max_episode_steps=190, category="door"),
+    RobosuiteTaskSpec("PickPlaceCan", max_episode_steps=300, category="pick-and-place"),
+    RobosuiteTaskSpec("NutAssemblyRound", max_episode_steps=290, category="assembly"),
+    RobosuiteTaskSpec("NutAssemblySquare", max_episode_steps=320, category="assembly"),
 )
 
 RS_TASKS: dict[str, RobosuiteTaskSpec] = {spec.env_id: spec for spec in _RS_TASKS}
