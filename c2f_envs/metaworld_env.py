@@ -58,7 +58,7 @@ class MetaWorldC2FEnv(C2FEnv):
     :param cameras: camera names for pixel observations (default ``("corner",)``), from :data:`CAMERAS`.
     :param image_size: height and width of each image in pixels (default 84).
     :param render_mode: ``None`` or ``"rgb_array"`` (``render()`` returns the first camera's image).
-    :param reward: ``"sparse"`` (default) or ``"dense"`` (see above; :data:`REWARD_MODES`).
+    :param reward: ``"sparse"`` (default) or ``"dense"`` (see above; :data:`~c2f_envs.base.REWARD_MODES`).
     :param max_joint_delta: largest joint-target change per step, in rad, for an action of magnitude 1.
     :param kp: proportional gain of the joint PD controller (the damping gain is set per joint for
         critical damping from the joint-space inertia).

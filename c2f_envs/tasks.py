@@ -84,6 +84,7 @@ _TASKS: tuple[TaskSpec, ...] = (
     TaskSpec("stick-push-v3", 130, "tool use"),
 )
 
+#: The Meta-World tasks by id.
 TASKS: dict[str, TaskSpec] = {spec.env_id: spec for spec in _TASKS}
 
 
@@ -114,6 +115,7 @@ _RS_TASKS: tuple[RobosuiteTaskSpec, ...] = (
     RobosuiteTaskSpec("NutAssemblySquare", max_episode_steps=320, category="assembly"),
 )
 
+#: The robosuite tasks by id.
 RS_TASKS: dict[str, RobosuiteTaskSpec] = {spec.env_id: spec for spec in _RS_TASKS}
 
 
@@ -140,4 +142,5 @@ _TOY_TASKS: tuple[ToyTaskSpec, ...] = (
     ToyTaskSpec(PRECISION_ID, "c2f_envs.toy:PrecisionEnv", 1, None),
 )
 
+#: The simulator-free toy tasks by id.
 TOY_TASKS: dict[str, ToyTaskSpec] = {spec.env_id: spec for spec in _TOY_TASKS}

@@ -88,6 +88,7 @@ def _obs_len(obs: Any) -> int:
 
 
 def episode_length(episode: Episode) -> int:
+    """The number of steps ``T`` of ``episode`` (its actions; it has ``T + 1`` observations)."""
     return len(episode["actions"])
 
 

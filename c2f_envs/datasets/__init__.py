@@ -40,6 +40,7 @@ from c2f_envs.demos import hold_action, record_episode
 from c2f_envs.tasks import FINE_REACH_ID
 from c2f_episodes import Episode
 
+#: The graded qualities of a dataset, best first.
 QUALITIES = ("expert", "noisy", "mixed", "replay")
 #: The simulator-free toy task also has datasets (cheap tests, quick starts).
 TOY_TASK = FINE_REACH_ID
@@ -80,7 +81,7 @@ class NoiseSettings:
 
 #: The ``noisy`` settings of every task, unless :data:`NOISE_SCALE` scales them.
 NOISE = NoiseSettings()
-#: Per-task factor on :attr:`NoiseSettings.sigma`: no single sigma puts every task into :data:`NOISY_BAND` (at
+#: Per-task factor on ``sigma`` of :class:`NoiseSettings`: no single sigma puts every task into :data:`NOISY_BAND` (at
 #: sigma 1 drawer-open still succeeds 70% of the time, pick-place 5%: its grasp does not survive the noise).
 #: Tuned on reset seeds 1000-1039 for the default env options (joint-delta control, state observations) and
 #: measured on seeds 0-49 by ``benchmarks/dataset_quality.py`` (docs/datasets.md); other tasks use 1, untuned.

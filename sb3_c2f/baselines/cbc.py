@@ -1,9 +1,10 @@
 """CBC: CQN trained with its BC loss alone (Seo et al., 2024, Table 1c), the coarse-to-fine BC control.
 
 The critic, the action coding and the margin + FOSD losses on the demo rows are CQN's; the RL loss is
-off (``rl_coef=0``), so the critic only ranks the demo bins above the others. As for :class:`BC`, it
-learns offline (:meth:`CBC.pretrain`, ``offline_updates`` updates), and ``learn`` steps the env without
-updating, so its curve is flat over env steps: the share of CQN's result that its BC term gives.
+off (``rl_coef=0``), so the critic only ranks the demo bins above the others. As for
+:class:`~sb3_c2f.baselines.bc.BC`, it learns offline (:meth:`CBC.pretrain`, ``offline_updates`` updates),
+and ``learn`` steps the env without updating, so its curve is flat over env steps: the share of CQN's
+result that its BC term gives.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """TD3+BC: TD3 whose actor also regresses onto the demonstrations' actions.
 
 Reference: Scott Fujimoto, Shixiang Shane Gu, "A Minimalist Approach to Offline Reinforcement
-Learning", NeurIPS 2021 (https://arxiv.org/abs/2106.06860). The actor loss is
+Learning", NeurIPS 2021 (https://arxiv.org/abs/2106.06860). The actor loss is::
 
     -lambda * mean_{all rows} Q1(s, mu(s))  +  mean_{demo rows, action dims} (mu(s) - a_demo)^2,
     lambda = alpha / mean_{all rows} |Q1(s, mu(s))|   (not differentiated; alpha = 2.5)

@@ -77,6 +77,7 @@ class AlgoInfo:
         return getattr(module, self.cls)
 
 
+#: The algorithms of the runner's ``--algos``, by name.
 ALGOS: dict[str, AlgoInfo] = {
     "cqn": AlgoInfo("sb3_c2f", "CQN", True, "pip install sb3-c2f"),
     "arsq": AlgoInfo("sb3_c2f", "ARSQ", True, "pip install sb3-c2f"),

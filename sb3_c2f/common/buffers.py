@@ -52,6 +52,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 from sb3_c2f.common.demos import Episode, is_successful, match_observations, validate_episode
 from sb3_c2f.common.stores import (
     MEMORY_CHECKS,
+    NumpyObs,
     Transitions,
     TransitionStore,
     by_key,
@@ -66,8 +67,8 @@ from sb3_c2f.common.utils import (
     package_version,
 )
 
+#: An observation batch on the torch device: one tensor, or one per key of a Dict space.
 TensorObs = th.Tensor | dict[str, th.Tensor]
-NumpyObs = np.ndarray | dict[str, np.ndarray]
 
 #: Values of ``sampling``.
 SAMPLING_MODES = ("episode", "transition")
@@ -273,6 +274,9 @@ class DemoReplayBuffer(ReplayBuffer):
         done: np.ndarray,
         infos: list[dict[str, Any]],
     ) -> None:
+        """Store one step of each env (SB3's ``ReplayBuffer.add``): ``infos`` carry ``TimeLimit.truncated``
+        and ``is_success``; an episode that ends successfully is copied into the demo store when
+        ``relabel_successes``."""
         done = np.asarray(done, dtype=bool).reshape(self.n_envs)
         if not (self._finite_warned and self.check_finite == "warn"):
             self._check_finite(observations=obs, next_observations=next_obs, actions=action, rewards=reward)

@@ -56,6 +56,7 @@ __all__ = [
     "validate_episode",
 ]
 
+#: Where demonstrations come from: a file or folder of saved episodes, or the episodes themselves.
 DemoSource = str | os.PathLike | Sequence[Episode]
 
 

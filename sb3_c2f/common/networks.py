@@ -203,6 +203,7 @@ class C2FFeaturesExtractor(BaseFeaturesExtractor):
         self.image_keys = image_keys
         self.state_keys = state_keys
         self.encoders = nn.ModuleDict(encoders)
+        #: Width of each part of the features, in order (the cameras' encodings, then the state).
         self.part_dims = part_dims
 
     def forward(self, observations: th.Tensor | dict[str, th.Tensor]) -> th.Tensor:

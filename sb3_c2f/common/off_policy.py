@@ -241,7 +241,8 @@ class C2FOffPolicyAlgorithm(SafeSaving):
         self.env_id = env_id_of(self.env)
         #: Simulator faults (``info["sim_error"]``, see :mod:`c2f_envs`) met while collecting, all runs together.
         self.n_sim_errors = 0
-        #: The file this model was last saved to or loaded from (named by :class:`NonFiniteLossError`).
+        #: The file this model was last saved to or loaded from (named by
+        #: :class:`~sb3_c2f.common.loss_guard.NonFiniteLossError`).
         self.last_checkpoint: str | None = None
         if _init_setup_model:
             self._setup_model()
@@ -429,8 +430,9 @@ class C2FOffPolicyAlgorithm(SafeSaving):
 
     def _optimize(self, loss: th.Tensor, terms: dict[str, th.Tensor] | None = None) -> None:
         """Backward pass and optimizer step, with optional gradient clipping, unless the loss is not finite
-        (:class:`~sb3_c2f.common.loss_guard.LossGuard`: raises :class:`NonFiniteLossError` before ``backward``
-        on a CPU; on an accelerator zeroes the update's gradients and raises at the end of the call).
+        (:class:`~sb3_c2f.common.loss_guard.LossGuard`: raises
+        :class:`~sb3_c2f.common.loss_guard.NonFiniteLossError` before ``backward`` on a CPU; on an accelerator
+        zeroes the update's gradients and raises at the end of the call).
 
         :param loss: the loss to minimise
         :param terms: its terms (e.g. ``critic_loss``, ``bc_loss``), named in the error

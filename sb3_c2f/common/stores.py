@@ -20,6 +20,7 @@ from gymnasium import spaces
 from c2f_episodes import channel_axis, single_frame_shape
 from sb3_c2f.common.utils import available_memory
 
+#: An observation batch as the stores hold it: one array, or one per key of a Dict space.
 NumpyObs = np.ndarray | dict[str, np.ndarray]
 
 #: Values of ``memory_check``: what a buffer larger than the available memory does at construction.
