@@ -260,6 +260,8 @@ class GradedDataset:
     env_id: str
     quality: str
     episodes: list[Episode] = field(repr=False)
+    #: ``(ref_min_score, ref_max_score)`` of a locomotion dataset (D4RL's normalised score), else None.
+    references: tuple[float, float] | None = None
 
     @property
     def success_rate(self) -> float:
@@ -268,6 +270,15 @@ class GradedDataset:
     @property
     def mean_return(self) -> float:
         return float(np.mean([episode_return(ep) for ep in self.episodes]))
+
+    @property
+    def normalized_score(self) -> float:
+        """Mean D4RL normalised score of the episodes (locomotion datasets only)."""
+        if self.references is None:
+            raise ValueError(f"{self.dataset_id} has no reference returns (only the locomotion datasets have them)")
+        from c2f_envs.datasets.locomotion import normalized_score
+
+        return float(np.mean(normalized_score([episode_return(ep) for ep in self.episodes], *self.references)))
 
 
 def write_minari(
@@ -354,24 +365,39 @@ def _describe(quality: str, env_id: str) -> tuple[str, dict[str, Any]]:
 def make_dataset(
     env_id: str,
     quality: str,
-    n_episodes: int,
+    n_episodes: int | None = None,
     seed: int = 0,
     *,
+    n_steps: int | None = None,
+    reference: str | Path | None = None,
     dataset_id: str | None = None,
     overwrite: bool = False,
     **make_kwargs: Any,
 ) -> GradedDataset:
     """Make a graded dataset of a task and write it as a local Minari dataset.
 
-    :param env_id: a task with a scripted expert (:func:`c2f_envs.list_tasks` or ``"C2F/FineReach-v0"``)
-    :param quality: ``"expert"``, ``"noisy"``, ``"mixed"`` or ``"replay"`` (see the module docstring)
-    :param n_episodes: number of episodes
+    :param env_id: a task with a scripted expert (:func:`c2f_envs.list_tasks` or ``"C2F/FineReach-v0"``), or a
+        locomotion task (``"Hopper-v5"``, ``"HalfCheetah-v5"``, ``"Walker2d-v5"``: D4RL's recipe, see
+        :mod:`c2f_envs.datasets.locomotion`)
+    :param quality: ``"expert"``, ``"noisy"``, ``"mixed"`` or ``"replay"`` (see the module docstring); for the
+        locomotion tasks ``"random"``, ``"medium"``, ``"medium-replay"``, ``"expert"`` or ``"medium-expert"``
+    :param n_episodes: number of episodes (scripted tasks)
     :param seed: first reset seed; the same arguments give the same dataset
+    :param n_steps: number of transitions (locomotion tasks, as D4RL counts them; ``medium-replay`` holds the
+        transitions of the SAC run up to its medium checkpoint instead)
+    :param reference: the folder of the task's SAC run (:func:`~c2f_envs.datasets.locomotion.train_reference`;
+        default ``runs/locomotion/<env_id>``)
     :param dataset_id: the Minari id (default: :func:`default_dataset_id`, e.g. ``c2f/mw-drawer-open/noisy-v0``)
     :param overwrite: replace an existing dataset of that id
     :param make_kwargs: options of the env (``control``, ``obs``, ``cameras``, ``image_size``)
     :return: the id, folder and episodes; ``demonstrations=f"minari:{ds.dataset_id}"`` loads it
     """
+    from c2f_envs.datasets import locomotion
+
+    if env_id in locomotion.LOCOMOTION_TASKS:
+        return _make_locomotion_dataset(env_id, quality, n_episodes, n_steps, seed, reference, dataset_id, overwrite)
+    if n_episodes is None or n_steps is not None or reference is not None:
+        raise ValueError(f"{env_id}: give n_episodes (n_steps and reference are for the locomotion tasks)")
     episodes = dataset_episodes(env_id, quality, n_episodes, seed, **make_kwargs)
     make_kwargs.pop("frame_stack", None)
     dataset_id = dataset_id or default_dataset_id(env_id, quality, **make_kwargs)
@@ -390,6 +416,47 @@ def make_dataset(
         overwrite=overwrite,
     )
     return GradedDataset(dataset_id, path, env_id, quality, episodes)
+
+
+def _make_locomotion_dataset(
+    env_id: str,
+    quality: str,
+    n_episodes: int | None,
+    n_steps: int | None,
+    seed: int,
+    reference: str | Path | None,
+    dataset_id: str | None,
+    overwrite: bool,
+) -> GradedDataset:
+    from c2f_envs.datasets import locomotion
+
+    if n_episodes is not None:
+        raise ValueError(f"{env_id}: locomotion datasets count transitions, as D4RL's do: give n_steps, not n_episodes")
+    if quality not in locomotion.LOCOMOTION_QUALITIES:
+        raise ValueError(f"quality must be one of {locomotion.LOCOMOTION_QUALITIES} for {env_id}, got {quality!r}")
+    if n_steps is None and quality != "medium-replay":
+        raise ValueError(f"{env_id} {quality}: give n_steps (D4RL's datasets hold 1,000,000)")
+    run = locomotion.ReferenceRun.read(reference or locomotion.DEFAULT_REFERENCE_ROOT / env_id)
+    episodes = locomotion.locomotion_episodes(env_id, quality, n_steps or 0, seed, reference=run)
+    dataset_id = dataset_id or default_dataset_id(env_id, quality)
+    references = (run.random_return, run.expert_return)
+    info = {
+        "quality": quality,
+        "seed": seed,
+        "n_steps": sum(len(ep["actions"]) for ep in episodes),
+        "sac_run": str(run.folder),
+        "sac_steps": run.steps,
+        "medium_step": run.medium_step,
+        "expert_step": run.expert_step,
+    }
+    description = (
+        f"{len(episodes)} episodes of {env_id} ({quality}, D4RL's recipe from a SAC run); settings {info}; "
+        f"normalised score references: random {references[0]:.1f}, expert {references[1]:.1f}"
+    )
+    metadata = {"c2f_dataset": json.dumps(info), "ref_min_score": references[0], "ref_max_score": references[1]}
+    algorithm = f"c2f_envs.make_dataset {quality}: D4RL's recipe, SB3 SAC"
+    path = write_minari(dataset_id, env_id, episodes, {}, algorithm, description, metadata, overwrite)
+    return GradedDataset(dataset_id, path, env_id, quality, episodes, references)
 
 
 __all__ = [
