@@ -100,6 +100,81 @@ def test_tiny_grid_writes_reports_then_skips_finished_runs(tmp_path, tiny_conf, 
     assert (out / "sac" / "C2F-FineReach-v0_1" / "run.json").stat().st_mtime_ns == first
 
 
+def test_pixel_mode_merges_the_pixel_entry_and_is_a_run_setting(tmp_path, tiny_conf):
+    """Issue 25, fast: --obs puts the algorithm's pixel entry and the MultiInputPolicy on top of the task's entry,
+    passes the mode to every env and into the run's settings; errors name the fix."""
+    (tiny_conf / "cqn.yml").write_text(
+        yaml.safe_dump(
+            {TASK: {"policy": "MlpPolicy", "batch_size": 8, "env_kwargs": {"dim": 2}},
+             "pixels": {"batch_size": 4, "env_kwargs": {"image_size": 64}}}
+        )
+    )  # fmt: skip
+    overrides = {"obs": "pixels", "image_size": 32}
+    hyperparams, factory, _ = algos.prepare("cqn", TASK, [], tiny_conf, env_overrides=overrides, device="cpu")
+    assert hyperparams["policy"] == "MultiInputPolicy" and hyperparams["batch_size"] == 4
+    assert factory.env_kwargs == {"dim": 2, "image_size": 32, "obs": "pixels"}  # the command line has the last word
+    with pytest.raises(ValueError, match="no 'pixels' entry.*run the others from state"):
+        algos.prepare("sac", TASK, [], tiny_conf, env_overrides=overrides, device="cpu")
+    with pytest.raises(ValueError, match="no 'pixels-gpu' entry"):
+        algos.pixel_entry("cqn", "cuda", tiny_conf)
+    spec = RunSpec(
+        TASK, "cqn", 0, 10, 10, 1, 10, "d.npz", str(tmp_path), obs="pixels+state", image_size=64, frame_stack=4
+    )
+    assert spec.settings()["env"] == {"obs": "pixels+state", "image_size": 64, "frame_stack": 4}
+    assert "env" not in RunSpec(TASK, "cqn", 0, 10, 10, 1, 10, "d.npz", str(tmp_path)).settings()  # old runs resume
+    assert report.describe_observations(spec.settings()["env"]) == "pixels+state (64x64, frame stack 4)"
+    with pytest.raises(SystemExit, match="need a pixel mode"):
+        cli.main(_args(tmp_path / "bench", tiny_conf, ["cqn"], 10, image_size="32"))
+    with pytest.raises(SystemExit, match="--dataset holds state observations"):
+        cli.main(_args(tmp_path / "bench", tiny_conf, ["cqn"], 10, obs="pixels", dataset="noisy"))
+
+
+@pytest.mark.slow
+def test_tiny_pixel_grid_records_its_observation_mode(tmp_path, capsys):
+    """Issue 25: --obs pixels+state with two stacked frames for CQN and SAC: single-frame images in the demos,
+    stacks in the envs, the MultiInputPolicy, the mode in run.json, config.yml and the report; the same grid from
+    state is refused in that folder."""
+    task = "C2F/MW-reach-v3"
+    conf = tmp_path / "conf"
+    conf.mkdir()
+    tiny_cnn = "features_extractor_kwargs=dict(cnn_channels=(4, 4, 4, 4))"
+    entries = {
+        "cqn": ({**TINY["cqn"], "buffer_size": 2000}, f"dict(net_arch=[16], {tiny_cnn})"),
+        "sac": (
+            {**TINY["sac"], "buffer_size": 2000},
+            "dict(net_arch=[16], features_extractor_kwargs=dict(cnn_output_dim=8))",
+        ),
+    }
+    for algo, (entry, pixel_policy) in entries.items():
+        pixels = {"batch_size": 4, "env_kwargs": {"image_size": 64}, "policy_kwargs": pixel_policy}
+        if algo == "cqn":
+            pixels["demo_batch_size"] = 4
+        # Episodes of 40 steps (the task's are 500), so that the evaluations stay short.
+        entry = {"policy": "MlpPolicy", **entry, "env_kwargs": {"max_episode_steps": 40}}
+        (conf / f"{algo}.yml").write_text(yaml.safe_dump({task: entry, "pixels": pixels}))
+    out = tmp_path / "bench"
+    args = [
+        "--tasks", task, "--algos", "cqn", "sac", "--seeds", "0", "--steps", "30", "--demos", "1",
+        "--eval-every", "30", "--eval-episodes", "1", "--out", str(out), "--conf-dir", str(conf),
+        "--threads", "1", "--workers", "1", "--no-progress", "--bootstrap-reps", "50", "--frame-stack", "2",
+        "--obs", "pixels+state",
+    ]  # fmt: skip
+    assert cli.main(args) == 0
+    demos = load_episodes(out / "demos" / "C2F-MW-reach-v3_1_pixels-state_default_64.npz")
+    assert demos[0]["observations"]["corner"].shape[1:] == (64, 64, 3)
+    for algo in ("cqn", "sac"):
+        run_dir = out / algo / "C2F-MW-reach-v3_1"
+        info = json.loads((run_dir / "run.json").read_text())
+        assert info["status"] == "finished", info.get("error")
+        assert info["settings"]["env"] == {"obs": "pixels+state", "image_size": 64, "frame_stack": 2}
+        config = yaml.safe_load((run_dir / "C2F-MW-reach-v3" / "config.yml").read_text())
+        assert config["policy"] == "MultiInputPolicy" and config["env_kwargs"]["obs"] == "pixels+state"
+    assert "Observations: pixels+state (64x64, frame stack 2)." in (out / "results.md").read_text()
+    with pytest.raises(SystemExit, match="other settings"):
+        cli.main([a for a in args if a not in ("--obs", "pixels+state")])
+    capsys.readouterr()
+
+
 @pytest.mark.slow
 def test_rl_zoo3_all_plots_reads_the_grid(tmp_path, tiny_conf):
     """rl-zoo3's all_plots reads the layout (results and successes of evaluations.npz): a subprocess of rl-zoo3."""

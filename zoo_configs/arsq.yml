@@ -154,3 +154,21 @@ C2F/RS-NutAssemblyRound-v0:
 
 C2F/RS-NutAssemblySquare-v0:
   <<: *metaworld
+
+# Pixel observations (the benchmark runner's --obs pixels / pixels+state; not a task id), merged over the task's
+# entry with the MultiInputPolicy, sized as cqn.yml's: "pixels" for a 2-core CPU (64x64 images, 32 + 32 rows,
+# the authors' encoder with a quarter of its channels), "pixels-gpu" the paper's RLBench sizes (84x84, 256 + 256).
+pixels:
+  batch_size: 32
+  demo_batch_size: 32
+  buffer_size: 100000
+  env_kwargs:
+    image_size: 64
+  policy_kwargs: "dict(net_arch=[256, 256], features_extractor_kwargs=dict(cnn_channels=(8, 16, 32, 64)))"
+
+pixels-gpu:
+  batch_size: 256
+  demo_batch_size: 256
+  buffer_size: 100000
+  env_kwargs:
+    image_size: 84

@@ -152,3 +152,24 @@ C2F/RS-NutAssemblyRound-v0:
 
 C2F/RS-NutAssemblySquare-v0:
   <<: *metaworld
+
+# Pixel observations (the benchmark runner's --obs pixels / pixels+state; not a task id). Merged over the task's
+# entry, with the MultiInputPolicy (one image per camera, plus proprioception in pixels+state). "pixels" is sized
+# for a 2-core CPU: 64x64 images, 32 + 32 rows per batch, the authors' four-convolution encoder with a quarter of
+# its channels (8-64 instead of 32-256), a 100k-row replay memory (frames stored once, uint8). "pixels-gpu" is
+# the CQN paper's RLBench sizes (84x84, 256 + 256 rows, channels 32-256), used with --device cuda.
+pixels:
+  batch_size: 32
+  demo_batch_size: 32
+  buffer_size: 100000
+  env_kwargs:
+    image_size: 64
+  policy_kwargs: "dict(net_arch=[256, 256], features_extractor_kwargs=dict(cnn_channels=(8, 16, 32, 64)))"
+
+pixels-gpu:
+  batch_size: 256
+  demo_batch_size: 256
+  buffer_size: 100000
+  env_kwargs:
+    image_size: 84
+  policy_kwargs: "dict(net_arch=[512, 512])"

@@ -172,3 +172,19 @@ C2F/RS-NutAssemblyRound-v0:
 C2F/RS-NutAssemblySquare-v0:
   <<: *default
   demo_action_scaling: true
+
+# Pixel observations (the benchmark runner's --obs pixels / pixels+state; not a task id), merged over the task's
+# entry, with SB3's MultiInputPolicy (a NatureCNN per camera: three convolutions, 32-64-64 channels, then 512
+# features, the same size class as CQN's encoder). "pixels": sized for a 2-core CPU, as cqn.yml's (64x64 images,
+# 64-row batches, half of them demos, a 100k-row replay memory); "pixels-gpu": 84x84 and 256-row batches.
+pixels:
+  batch_size: 64
+  buffer_size: 100000
+  env_kwargs:
+    image_size: 64
+
+pixels-gpu:
+  batch_size: 256
+  buffer_size: 100000
+  env_kwargs:
+    image_size: 84

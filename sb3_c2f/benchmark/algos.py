@@ -45,8 +45,9 @@ from gymnasium import spaces
 from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.utils import LinearSchedule, configure_logger
+from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_c2f.common.buffers import DemoDictReplayBuffer, DemoReplayBuffer
+from sb3_c2f.common.buffers import DemoDictReplayBuffer, DemoReplayBuffer, env_frame_stack
 from sb3_c2f.common.demos import Episode, check_actions, episode_length, match_observations
 from sb3_c2f.common.wrappers import DemoActionScaling
 from sb3_c2f.zoo import config_dir, read_entry
@@ -209,12 +210,39 @@ class EnvFactory:
         return env
 
 
+def pixel_entry(algo: str, device: str = "auto", conf_dir: str | Path | None = None) -> dict[str, Any]:
+    """The settings of ``algo`` for pixel observations: the ``pixels`` entry of ``<conf_dir>/<algo>.yml`` (sized
+    for a CPU), or its ``pixels-gpu`` entry (the paper's sizes) when ``device`` is a CUDA device. They go on top
+    of the task's entry.
+
+    :raises ValueError: when the file has no such entry (the algorithm has not been set up for pixels)
+    """
+    gpu = device.startswith("cuda") or (device == "auto" and th.cuda.is_available())
+    key = "pixels-gpu" if gpu else "pixels"
+    path = Path(conf_dir or config_dir()) / f"{algo}.yml"
+    entries = yaml.safe_load(path.read_text()) if path.exists() else {}
+    if not isinstance(entries, dict) or key not in entries:
+        raise ValueError(
+            f"{path} has no {key!r} entry: {algo} is not set up for pixel observations (CQN, ARSQ and SAC are; "
+            "run the others from state, or add the entry)"
+        )
+    return dict(entries[key])
+
+
 def prepare(
-    algo: str, env_id: str, demos: list[Episode], conf_dir: str | Path | None = None
+    algo: str,
+    env_id: str,
+    demos: list[Episode],
+    conf_dir: str | Path | None = None,
+    env_overrides: dict[str, Any] | None = None,
+    device: str = "auto",
 ) -> tuple[dict[str, Any], EnvFactory, list[Episode]]:
     """Read the config entry and derive the env factory and the demos in the env's action units.
 
-    :return: ``(hyperparams, env_factory, demos)``; ``hyperparams`` is the raw config entry
+    :param env_overrides: options of ``gym.make`` set for the whole grid (the observation mode: ``obs``,
+        ``cameras``, ``image_size``, ``frame_stack``); a pixel mode adds :func:`pixel_entry` to the config entry
+        and the ``MultiInputPolicy`` (the pixel modes' observations are Dicts, one image per camera)
+    :return: ``(hyperparams, env_factory, demos)``; ``hyperparams`` is the config entry as the run uses it
     """
     hyperparams = load_hyperparams(algo, env_id, conf_dir)
     bad = sorted(set(hyperparams) & _UNSUPPORTED_ZOO_KEYS)
@@ -223,6 +251,13 @@ def prepare(
             f"zoo_configs/{algo}.yml entry {env_id}: the benchmark runner does not support {bad}; remove them "
             "(the runner builds the env itself: a Monitor, the task's time limit, optional demo action scaling)"
         )
+    overrides = dict(env_overrides or {})
+    if overrides.get("obs", "state") != "state":
+        pixels = pixel_entry(algo, device, conf_dir)
+        env_kwargs = {**(hyperparams.get("env_kwargs") or {}), **(pixels.pop("env_kwargs", None) or {})}
+        hyperparams = {**hyperparams, **pixels, "policy": "MultiInputPolicy", "env_kwargs": env_kwargs}
+    if overrides:
+        hyperparams = {**hyperparams, "env_kwargs": {**(hyperparams.get("env_kwargs") or {}), **overrides}}
     env_kwargs = dict(hyperparams.get("env_kwargs") or {})
     scaling = None
     if hyperparams.get("demo_action_scaling", False):
@@ -297,12 +332,24 @@ def fill_demo_store(model: OffPolicyAlgorithm, demos: Sequence[Episode], bc_data
                 Episode,
                 {
                     **ep,
-                    "observations": match_observations(ep["observations"], model.observation_space, i),
+                    "observations": match_observations(
+                        ep["observations"], model.observation_space, i, buffer.frame_stack
+                    ),
                     "actions": model.policy.scale_action(actions),
                 },
             )
         )
     return buffer.add_episodes(prepared, as_demos=bc_data)
+
+
+def frame_stack_of(env: Any) -> int:
+    """The frames a VecEnv's or a gym env's observations stack (``c2f_envs`` envs made with ``frame_stack=K``)."""
+    if isinstance(env, VecEnv):
+        return env_frame_stack(env)
+    try:
+        return int(env.get_wrapper_attr("frame_stack"))
+    except AttributeError:
+        return 1
 
 
 def build_model(
@@ -329,6 +376,8 @@ def build_model(
             kwargs["bc_data"] = bc_data
         model = cls(policy, env, demonstrations=demos, seed=seed, device=device, verbose=0, **kwargs)
     else:
+        # An env that stacks frames: the buffer keeps one frame a row and rebuilds the stacks (as CQN's does).
+        kwargs["replay_buffer_kwargs"] = {"frame_stack": frame_stack_of(env), **kwargs["replay_buffer_kwargs"]}
         model = cls(policy, env, seed=seed, device=device, verbose=0, **kwargs)
         n = fill_demo_store(model, demos, bc_data or "successes")
         if n != len(demos) and bc_data != "all":

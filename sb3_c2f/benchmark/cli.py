@@ -79,6 +79,16 @@ def parser() -> argparse.ArgumentParser:
         help="which episodes of the demos/dataset are BC data (demo store, BC loss) for every algorithm: the "
         "successful ones or all (the ARSQ paper's D4RL protocol); default: each algorithm's own",
     )
+    p.add_argument(
+        "--obs",
+        choices=("state", "pixels", "pixels+state"),
+        default="state",
+        help="observations of every algorithm's env; the pixel modes use each algorithm's 'pixels' config entry "
+        "('pixels-gpu' with --device cuda) and its MultiInputPolicy, and record the demos with images",
+    )
+    p.add_argument("--cameras", nargs="+", default=None, help="cameras of a pixel mode (default: the task's)")
+    p.add_argument("--image-size", type=int, default=None, help="image size of a pixel mode (default: the config's)")
+    p.add_argument("--frame-stack", type=int, default=1, help="observations stacked by the env (default 1)")
     p.add_argument("--out", default=DEFAULT_OUT, help="output folder (rl-zoo3 layout plus the reports)")
     p.add_argument("--eval-every", type=int, default=None, help="env steps between evaluations (default: steps // 6)")
     p.add_argument("--eval-episodes", type=int, default=25, help="held-out episodes per evaluation")
@@ -123,21 +133,29 @@ def check_extras(backend: str) -> None:
         raise _fail("--backend ray needs Ray: pip install 'sb3-c2f[distributed]'")
 
 
-def make_demos(env_id: str, n: int) -> list[Any]:
-    """The task's scripted demos, reset seeds 0, 1, ... (the same for every algorithm and seed)."""
+def make_demos(env_id: str, n: int, **make_kwargs: Any) -> list[Any]:
+    """The task's scripted demos, reset seeds 0, 1, ... (the same for every algorithm and seed), recorded in the
+    observation mode of ``make_kwargs`` (single frames: the buffers stack them)."""
     import c2f_envs
 
-    return c2f_envs.generate_demos(env_id, n, seed=0)
+    return c2f_envs.generate_demos(env_id, n, seed=0, **make_kwargs)
 
 
-def demo_file(out: Path, env_id: str, n: int) -> Path:
-    """Generate the demos once per task and keep them in ``<out>/demos/`` (reused on resume)."""
+def demo_file(out: Path, env_id: str, n: int, view: dict[str, Any] | None = None) -> Path:
+    """Generate the demos once per task and observation mode and keep them in ``<out>/demos/`` (reused on resume).
+
+    :param view: ``obs``, ``cameras`` and ``image_size`` of a pixel mode (named in the file), or None for state
+    """
     from sb3_c2f.benchmark.runner import env_dir_name
     from sb3_c2f.common.demos import save_episodes
 
-    path = out / "demos" / f"{env_dir_name(env_id)}_{n}.npz"
+    tag = ""
+    if view:
+        cams = "-".join(view.get("cameras") or ["default"])
+        tag = f"_{view['obs'].replace('+', '-')}_{cams}_{view.get('image_size') or 'default'}"
+    path = out / "demos" / f"{env_dir_name(env_id)}_{n}{tag}.npz"
     if not path.exists():
-        save_episodes(path, make_demos(env_id, n))
+        save_episodes(path, make_demos(env_id, n, **(view or {})))
     return path
 
 
@@ -235,12 +253,23 @@ def build_specs(args: argparse.Namespace) -> list[Any]:
     checkpoint_every = args.checkpoint_every or eval_every
     if min(eval_every, checkpoint_every) < 1:
         raise _fail("--eval-every and --checkpoint-every must be >= 1")
+    if args.frame_stack < 1 or (args.image_size is not None and args.image_size < 1):
+        raise _fail("--frame-stack and --image-size must be >= 1")
+    if args.obs == "state" and (args.cameras or args.image_size):
+        raise _fail("--cameras and --image-size need a pixel mode: add --obs pixels or --obs pixels+state")
+    if args.obs != "state" and args.dataset is not None:
+        raise _fail("--dataset holds state observations: run it with --obs state")
+    view = None
+    if args.obs != "state":
+        view = {"obs": args.obs, "cameras": args.cameras, "image_size": args.image_size or _config_image_size(args)}
+        view = {k: v for k, v in view.items() if v}
     out = Path(args.out)
     demos = {}
     for task in args.tasks:
         if args.dataset is None:
-            print(f"demos: {task} ({args.demos} scripted episodes) ...", flush=True)
-            demos[task] = demo_file(out, task, args.demos)
+            mode = f", {args.obs}" if view else ""
+            print(f"demos: {task} ({args.demos} scripted episodes{mode}) ...", flush=True)
+            demos[task] = demo_file(out, task, args.demos, view)
         else:
             size = "" if args.dataset.startswith("minari:") else f", {args.demos} episodes"
             print(f"dataset: {task} ({args.dataset}{size}) ...", flush=True)
@@ -261,11 +290,32 @@ def build_specs(args: argparse.Namespace) -> list[Any]:
             args.device,
             args.pretrain,
             args.bc_data,
+            args.obs,
+            tuple(args.cameras or ()),
+            int(view.get("image_size", 0)) if view else 0,
+            args.frame_stack,
         )  # fmt: skip
         for task in args.tasks
         for algo in args.algos
         for seed in args.seeds
     ]
+
+
+def _config_image_size(args: argparse.Namespace) -> int | None:
+    """The image size that the pixel entries of the grid's algorithms set (one for all, so that every algorithm
+    sees the same images), or None for the task's default."""
+    from sb3_c2f.benchmark.algos import pixel_entry
+
+    sizes = set()
+    for algo in args.algos:
+        try:
+            sizes.add((pixel_entry(algo, args.device, args.conf_dir).get("env_kwargs") or {}).get("image_size"))
+        except ValueError as exc:
+            raise _fail(str(exc)) from exc
+    if len(sizes) > 1:
+        found = ", ".join(sorted(map(str, sizes)))
+        raise _fail(f"the pixel entries of {' '.join(args.algos)} set image sizes {found}: give --image-size")
+    return sizes.pop() if sizes else None
 
 
 def run_grid(specs: list[Any], args: argparse.Namespace, out: Path) -> int:

@@ -50,6 +50,8 @@ class RunData:
     elapsed_seconds: np.ndarray
     eval_episodes: int
     run_dir: Path
+    #: The observation mode: ``"state"``, or the pixel mode with its cameras, image size and frame stack.
+    observations: str = "state"
 
     @property
     def final_success(self) -> float:
@@ -80,7 +82,21 @@ def _read_run(run_dir: Path) -> RunData | None:
         elapsed_seconds=ev["elapsed_seconds"],
         eval_episodes=int(ev["successes"].shape[1]),
         run_dir=run_dir,
+        observations=describe_observations(settings.get("env") or {}),
     )
+
+
+def describe_observations(env: dict[str, Any]) -> str:
+    """``"state"``, or e.g. ``"pixels+state (corner, 64x64, frame stack 4)"``, from a run's ``env`` settings."""
+    parts = []
+    if env.get("cameras"):
+        parts.append(", ".join(env["cameras"]))
+    if env.get("image_size"):
+        parts.append(f"{env['image_size']}x{env['image_size']}")
+    if env.get("frame_stack", 1) != 1:
+        parts.append(f"frame stack {env['frame_stack']}")
+    mode = env.get("obs", "state")
+    return f"{mode} ({', '.join(parts)})" if parts else mode
 
 
 def collect(out: str | Path, specs: Sequence[RunSpec] | None = None) -> list[RunData]:
@@ -329,6 +345,7 @@ def markdown(runs: list[RunData], reps: int = 2000, title: str = "Head-to-head b
     budget = sorted({r.steps for r in runs})
     episodes = sorted({r.eval_episodes for r in runs})
     lines += [
+        f"Observations: {'; '.join(sorted({r.observations for r in runs}))}. "
         f"Env-step budget {', '.join(f'{b:,}' for b in budget)}; success rate of the deterministic policy over "
         f"{', '.join(map(str, episodes))} held-out episodes (reset seeds {EVAL_SEED_OFFSET:,} + i) per evaluation. "
         "CI: Student-t 95% interval of the mean over seeds. Wall-clock includes evaluations and checkpoints; "

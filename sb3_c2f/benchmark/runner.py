@@ -71,6 +71,10 @@ class RunSpec:
         by the evaluation at step 0; 0: none
     :param bc_data: which episodes of the demo file are BC data for every algorithm (``"successes"``,
         ``"all"``); ``None``: each algorithm's default
+    :param obs: the observation mode of every algorithm's env (``"state"``, ``"pixels"``, ``"pixels+state"``)
+    :param cameras: the cameras of a pixel mode (empty: the task's default camera)
+    :param image_size: the image size of a pixel mode (0: the config's ``env_kwargs``, else the task's default)
+    :param frame_stack: observations stacked by the env (1: none)
     """
 
     task: str
@@ -87,6 +91,23 @@ class RunSpec:
     device: str = "auto"
     pretrain: int = 0
     bc_data: str | None = None
+    obs: str = "state"
+    cameras: tuple[str, ...] = ()
+    image_size: int = 0
+    frame_stack: int = 1
+
+    def env_overrides(self) -> dict[str, Any]:
+        """The options of ``gym.make`` this grid sets for every algorithm (empty: the task's defaults)."""
+        overrides: dict[str, Any] = {}
+        if self.obs != "state":
+            overrides["obs"] = self.obs
+        if self.cameras:
+            overrides["cameras"] = list(self.cameras)
+        if self.image_size:
+            overrides["image_size"] = self.image_size
+        if self.frame_stack != 1:
+            overrides["frame_stack"] = self.frame_stack
+        return overrides
 
     @property
     def name(self) -> str:
@@ -112,6 +133,8 @@ class RunSpec:
             settings["pretrain"] = self.pretrain
         if self.bc_data is not None:
             settings["bc_data"] = self.bc_data
+        if self.env_overrides():  # only when set, as above
+            settings["env"] = self.env_overrides()
         return settings
 
 
@@ -362,7 +385,9 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
         run = RunState(spec)
         demos = load_episodes(spec.demos_path)
         _register_envs()
-        hyperparams, factory, demos = algos.prepare(spec.algo, spec.task, demos, spec.conf_dir)
+        hyperparams, factory, demos = algos.prepare(
+            spec.algo, spec.task, demos, spec.conf_dir, env_overrides=spec.env_overrides(), device=spec.device
+        )
         n_envs = int(hyperparams.get("n_envs", 1))
         state = read_json(run.ckpt_dir / "latest.json")
         if state is not None:
@@ -488,7 +513,8 @@ def _write_zoo_config(spec: RunSpec, hyperparams: dict[str, Any], factory: Any) 
             {"sb3_c2f.common.wrappers.DemoActionScaling": {"low": low.tolist(), "high": high.tolist()}}
         ]
     folder = spec.run_dir / env_dir_name(spec.task)
-    for name, data in (("config.yml", config), ("args.yml", asdict(spec))):
+    args = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(spec).items()}
+    for name, data in (("config.yml", config), ("args.yml", args)):
         write_bytes(folder / name, yaml.safe_dump(dict(sorted(data.items())), sort_keys=False).encode())
 
 
