@@ -24,7 +24,7 @@ import c2f_envs.toy  # noqa: F401
 from sb3_c2f import CQN
 from sb3_c2f.benchmark import algos, cli, report
 from sb3_c2f.benchmark.evaluation import load_evaluations
-from sb3_c2f.benchmark.runner import RunSpec, execute
+from sb3_c2f.benchmark.runner import RunSpec, execute, schedule
 from sb3_c2f.common.buffers import DemoReplayBuffer
 from sb3_c2f.common.demos import load_episodes
 from sb3_c2f.zoo import config_dir, scaled_config
@@ -187,6 +187,32 @@ def test_rl_zoo3_all_plots_reads_the_grid(tmp_path, tiny_conf):
     assert "C2F-FineReach-v0" in result.stdout and "CQN" in result.stdout and "SAC" in result.stdout
 
 
+def test_scheduler_retries_a_run_whose_worker_died_and_not_one_that_failed_by_itself(tmp_path):
+    """Issue 28: a dead worker (the handle raises) means a new attempt, first in the queue, up to ``retries``;
+    a run's own failure (a failed result) is reported at once; the other runs go on."""
+    specs = [RunSpec(TASK, algo, 0, 10, 10, 1, 10, "d.npz", str(tmp_path)) for algo in ("cqn", "sac", "td3", "bc")]
+    deaths = {"cqn": 1, "td3": 5}  # cqn's worker dies once, td3's every time; sac fails by itself
+    submitted: list[str] = []
+    done: dict[str, dict] = {}
+
+    def result_of(handle):
+        algo, attempt = handle
+        if attempt < deaths.get(algo, 0):
+            raise BrokenPipeError("worker killed")
+        return {"status": "failed", "error": "bad config"} if algo == "sac" else {"status": "finished"}
+
+    def submit(spec):
+        submitted.append(spec.algo)
+        return (spec.algo, submitted.count(spec.algo) - 1)
+
+    schedule(specs, 1, submit, lambda handles: handles[:1], result_of, lambda h: None,
+             lambda spec, result: done.__setitem__(spec.algo, result), lambda: None, retries=2)  # fmt: skip
+    assert submitted == ["cqn", "cqn", "sac", "td3", "td3", "td3", "bc"]  # a retry goes first; td3 gives up
+    assert done["cqn"] == {"status": "finished"} and done["bc"] == {"status": "finished"}
+    assert done["sac"] == {"status": "failed", "error": "bad config"}  # not retried
+    assert done["td3"]["status"] == "failed" and "died 3 times" in done["td3"]["error"]
+
+
 def test_changed_settings_are_refused(tmp_path, tiny_conf):
     out = tmp_path / "bench"
     spec = RunSpec(TASK, "sac", 0, 100, 100, 3, 100, str(out / "demos" / "C2F-FineReach-v0_2.npz"), str(out))
@@ -338,6 +364,38 @@ def test_resume_after_sigkill_keeps_the_eval_schedule_and_demo_store(tmp_path, t
 
     monitor = load_results(str(run_dir))
     assert monitor["l"].sum() <= steps
+
+
+@pytest.mark.slow
+def test_a_killed_worker_is_replaced_and_its_run_resumes(tmp_path, tiny_conf):
+    """Issue 28: SIGKILL of the pool worker mid-run (not of the command): the command makes a new pool, the run
+    resumes from its checkpoint and finishes, no evaluation lost or repeated."""
+    out = tmp_path / "bench"
+    steps = 400
+    cmd = [sys.executable, "-m", "sb3_c2f.benchmark", *_args(out, tiny_conf, ["sac"], steps, checkpoint_every="100")]
+    run_dir = out / "sac" / "C2F-FineReach-v0_1"
+    latest = run_dir / "checkpoint" / "latest.json"
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=_env())
+    deadline = time.time() + 240
+    state = None
+    while time.time() < deadline and proc.poll() is None:
+        try:
+            state = json.loads(latest.read_text())
+        except (FileNotFoundError, json.JSONDecodeError):
+            state = None
+        if state is not None and state["timesteps"] >= 100:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, "the run finished before it could be killed: " + proc.stderr.read().decode()[-2000:]
+    worker = json.loads((run_dir / "progress.json").read_text())["pid"]
+    assert worker != proc.pid
+    os.kill(worker, signal.SIGKILL)
+    _, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 0, stderr.decode()[-3000:]
+    ev = load_evaluations(run_dir / "evaluations.npz")
+    assert ev["timesteps"].tolist() == list(range(0, steps + 1, 100))  # none missing, none repeated
+    info = json.loads((run_dir / "run.json").read_text())
+    assert info["status"] == "finished" and len(info["resumed"]) == 1
 
 
 @pytest.mark.slow

@@ -35,6 +35,7 @@ import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager, redirect_stderr, redirect_stdout
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -573,6 +574,8 @@ def _init_worker(threads: int, parent: int) -> None:
 
 
 OnDone = Callable[[RunSpec, dict[str, Any]], None]
+#: New attempts of a run whose worker process died (a run killed with its pool's other runs counts once each).
+WORKER_RETRIES = 2
 
 
 def schedule(
@@ -584,8 +587,13 @@ def schedule(
     cancel: Callable[[Any], None],
     on_done: OnDone,
     on_tick: Callable[[], None],
+    retries: int = WORKER_RETRIES,
 ) -> None:
     """The one scheduling loop of both backends: at most ``workers`` runs in flight, in the order of ``specs``.
+
+    A run whose worker died (killed, out of memory, its node lost: ``result_of`` raises) is submitted again, up
+    to ``retries`` times, and resumes from its last checkpoint; a run that fails by itself (an error inside it,
+    recorded in its ``run.json``) is not retried, and the rest of the grid goes on either way.
 
     :param submit: start a run, returning its handle (a future, a Ray object ref)
     :param wait_any: the handles that have finished, after at most about a second
@@ -593,9 +601,11 @@ def schedule(
     :param cancel: stop a handle still running (on an error or ``Ctrl-C``)
     :param on_done: called with each run's result as it finishes
     :param on_tick: called about once a second (progress display)
+    :param retries: new attempts of a run whose worker died
     """
     queue = list(specs)
     running: dict[Any, RunSpec] = {}
+    died: dict[str, int] = {}
     try:
         while queue or running:
             while queue and len(running) < workers:
@@ -606,7 +616,12 @@ def schedule(
                 try:
                     result = result_of(handle)
                 except Exception as exc:  # the worker died (out of memory, killed, its node lost)
-                    result = {"status": "failed", "error": f"{type(exc).__name__}: {exc}"}
+                    died[spec.name] = died.get(spec.name, 0) + 1
+                    if died[spec.name] <= retries:
+                        queue.insert(0, spec)  # again, first: it resumes from its checkpoint
+                        continue
+                    error = f"{type(exc).__name__}: {exc} (its worker died {died[spec.name]} times)"
+                    result = {"status": "failed", "error": error}
                 on_done(spec, result)
             on_tick()
     finally:
@@ -614,30 +629,57 @@ def schedule(
             cancel(handle)
 
 
+class _LocalPool:
+    """A process pool of ``workers`` spawned processes, made again after one of them died: a dead worker breaks a
+    ``ProcessPoolExecutor`` (every run in it ends with ``BrokenProcessPool`` and it takes no new work), and the
+    scheduler submits those runs again."""
+
+    def __init__(self, workers: int, threads: int) -> None:
+        self.workers, self.threads = workers, threads
+        self.pool = self._new()
+
+    def _new(self) -> ProcessPoolExecutor:
+        import multiprocessing as mp
+
+        # spawn: a fresh interpreter per worker (forking a process that has used torch threads is unsafe).
+        context = mp.get_context("spawn")
+        args = (self.threads, os.getpid())
+        return ProcessPoolExecutor(self.workers, mp_context=context, initializer=_init_worker, initargs=args)
+
+    def submit(self, spec: RunSpec) -> Future:
+        try:
+            return self.pool.submit(execute, spec)
+        except BrokenProcessPool:
+            self.pool.shutdown(wait=False, cancel_futures=True)
+            self.pool = self._new()
+            return self.pool.submit(execute, spec)
+
+    def shutdown(self) -> None:
+        self.pool.shutdown(wait=True, cancel_futures=True)
+
+
 def run_local(
     specs: Sequence[RunSpec], workers: int, threads: int, on_done: OnDone, on_tick: Callable[[], None]
 ) -> None:
     """Run ``specs`` on a local process pool of ``workers`` processes with ``threads`` torch threads each."""
-    import multiprocessing as mp
+    pool = _LocalPool(workers, threads)
 
-    # spawn: a fresh interpreter per worker (forking a process that has used torch threads is unsafe).
-    with ProcessPoolExecutor(
-        workers, mp_context=mp.get_context("spawn"), initializer=_init_worker, initargs=(threads, os.getpid())
-    ) as pool:
+    def wait_any(handles: list[Future]) -> list[Future]:
+        return list(wait(handles, timeout=1.0, return_when=FIRST_COMPLETED).done)
 
-        def wait_any(handles: list[Future]) -> list[Future]:
-            return list(wait(handles, timeout=1.0, return_when=FIRST_COMPLETED).done)
-
+    try:
         schedule(
             specs,
             workers,
-            lambda spec: pool.submit(execute, spec),
+            pool.submit,
             wait_any,
             lambda future: future.result(),
             lambda future: future.cancel(),
             on_done,
             on_tick,
         )
+    finally:
+        pool.shutdown()
 
 
 def run_ray(
@@ -664,7 +706,8 @@ def run_ray(
             ray.init(num_cpus=max(os.cpu_count() or 1, threads), include_dashboard=False, log_to_driver=False)
         else:
             ray.init(address=address, log_to_driver=False)
-    remote = ray.remote(num_cpus=threads)(_ray_execute)
+    # The scheduler retries a run whose worker died (as with the local backend): Ray's own task retries are off.
+    remote = ray.remote(num_cpus=threads, max_retries=0)(_ray_execute)
     try:
         schedule(
             specs,
