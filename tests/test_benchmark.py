@@ -314,10 +314,10 @@ def test_a_run_that_dies_after_a_checkpoint_resumes_there(tmp_path, tiny_conf, m
     assert info["resumed"][0]["n_demo_rows"] == state["n_demo_rows"] >= 2
 
 
-@pytest.mark.slow
-def test_resume_after_sigkill_keeps_the_eval_schedule_and_demo_store(tmp_path, tiny_conf):
+def _start_grid_until_a_checkpoint(tmp_path: Path, tiny_conf: Path, steps: int):
+    """A ``steps``-step SAC grid in a subprocess, returned once its run has a checkpoint at step 100 or later:
+    ``(proc, cmd, run_dir, checkpoint state)``."""
     out = tmp_path / "bench"
-    steps = 400
     cmd = [sys.executable, "-m", "sb3_c2f.benchmark", *_args(out, tiny_conf, ["sac"], steps, checkpoint_every="100")]
     run_dir = out / "sac" / "C2F-FineReach-v0_1"
     latest = run_dir / "checkpoint" / "latest.json"
@@ -333,6 +333,14 @@ def test_resume_after_sigkill_keeps_the_eval_schedule_and_demo_store(tmp_path, t
             break
         time.sleep(0.05)
     assert proc.poll() is None, "the run finished before it could be killed: " + proc.stderr.read().decode()[-2000:]
+    return proc, cmd, run_dir, state
+
+
+@pytest.mark.slow
+def test_resume_after_sigkill_keeps_the_eval_schedule_and_demo_store(tmp_path, tiny_conf):
+    steps = 400
+    proc, cmd, run_dir, state = _start_grid_until_a_checkpoint(tmp_path, tiny_conf, steps)
+    latest = run_dir / "checkpoint" / "latest.json"
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=30)
     # The pool worker dies with the command (PR_SET_PDEATHSIG), so nothing trains the run any more.
@@ -370,23 +378,8 @@ def test_resume_after_sigkill_keeps_the_eval_schedule_and_demo_store(tmp_path, t
 def test_a_killed_worker_is_replaced_and_its_run_resumes(tmp_path, tiny_conf):
     """Issue 28: SIGKILL of the pool worker mid-run (not of the command): the command makes a new pool, the run
     resumes from its checkpoint and finishes, no evaluation lost or repeated."""
-    out = tmp_path / "bench"
     steps = 400
-    cmd = [sys.executable, "-m", "sb3_c2f.benchmark", *_args(out, tiny_conf, ["sac"], steps, checkpoint_every="100")]
-    run_dir = out / "sac" / "C2F-FineReach-v0_1"
-    latest = run_dir / "checkpoint" / "latest.json"
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=_env())
-    deadline = time.time() + 240
-    state = None
-    while time.time() < deadline and proc.poll() is None:
-        try:
-            state = json.loads(latest.read_text())
-        except (FileNotFoundError, json.JSONDecodeError):
-            state = None
-        if state is not None and state["timesteps"] >= 100:
-            break
-        time.sleep(0.05)
-    assert proc.poll() is None, "the run finished before it could be killed: " + proc.stderr.read().decode()[-2000:]
+    proc, _, run_dir, _ = _start_grid_until_a_checkpoint(tmp_path, tiny_conf, steps)
     worker = json.loads((run_dir / "progress.json").read_text())["pid"]
     assert worker != proc.pid
     os.kill(worker, signal.SIGKILL)
