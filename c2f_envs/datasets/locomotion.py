@@ -153,18 +153,21 @@ def train_reference(
         raise ValueError(f"steps ({steps}) must be a positive multiple of eval_every ({eval_every})")
     from stable_baselines3 import SAC
     from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
 
     folder = Path(folder) if folder is not None else DEFAULT_REFERENCE_ROOT / env_id
     (folder / "checkpoints").mkdir(parents=True, exist_ok=True)
     progress_path = folder / "progress.json"
-    from stable_baselines3.common.monitor import Monitor
-
     env, eval_env = gym.make(env_id), Monitor(gym.make(env_id))
     kwargs = {**SAC_KWARGS, **(sac_kwargs or {}), "buffer_size": steps}
     if progress_path.exists():
         run = ReferenceRun.read(folder)
         model = SAC.load(run.checkpoint(run.steps), env=env)
         model.load_replay_buffer(folder / "replay_buffer.pkl")
+        buffer = model.replay_buffer
+        assert buffer is not None
+        if not buffer.full and buffer.pos > run.steps:
+            buffer.pos = run.steps  # a stop between the buffer and the record: drop the chunk no checkpoint has
         evaluations, rand = list(run.evaluations), run.random_return
         _grow_buffer(model, steps)  # a run trained further than first planned keeps every transition
     else:
