@@ -27,7 +27,7 @@ def test_the_grid_has_the_issues_seeds_and_submits_its_core_first(tmp_path, monk
     import sb3_c2f.benchmark.cli as cli
 
     h2h = load_benchmark_script("h2h_fair")
-    monkeypatch.setattr(cli, "demo_file", lambda out, task, n: Path(out) / f"{task.replace('/', '-')}_{n}.npz")
+    monkeypatch.setattr(cli, "demo_file", lambda out, task, n, _=None: Path(out) / f"{task.replace('/', '-')}_{n}.npz")
     args = h2h.runner_args(["--out", str(tmp_path)])
     grid = h2h.specs(args, [1, 2, 3, 4])
     n_tasks = len(h2h.tasks())
@@ -53,7 +53,7 @@ def test_snapshot_keeps_the_finished_runs_light_files_and_restore_brings_them_ba
 
     h2h = load_benchmark_script("h2h_fair")
     out, dest, fresh = tmp_path / "out", tmp_path / "snap", tmp_path / "fresh"
-    monkeypatch.setattr(cli, "demo_file", lambda o, task, n: Path(o) / "demos" / f"{task.replace('/', '-')}_{n}.npz")
+    monkeypatch.setattr(cli, "demo_file", lambda o, t, n, _=None: Path(o) / "demos" / f"{t.replace('/', '-')}_{n}.npz")
     finished, running = h2h.specs(h2h.runner_args(["--out", str(out)]), [1])[:2]
     for spec, status in ((finished, "finished"), (running, "running")):
         (spec.run_dir / "checkpoint").mkdir(parents=True)
