@@ -432,8 +432,6 @@ def _make_locomotion_dataset(
 
     if n_episodes is not None:
         raise ValueError(f"{env_id}: locomotion datasets count transitions, as D4RL's do: give n_steps, not n_episodes")
-    if quality not in locomotion.LOCOMOTION_QUALITIES:
-        raise ValueError(f"quality must be one of {locomotion.LOCOMOTION_QUALITIES} for {env_id}, got {quality!r}")
     if n_steps is None and quality != "medium-replay":
         raise ValueError(f"{env_id} {quality}: give n_steps (D4RL's datasets hold 1,000,000)")
     run = locomotion.ReferenceRun.read(reference or locomotion.DEFAULT_REFERENCE_ROOT / env_id)

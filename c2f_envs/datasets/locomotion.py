@@ -288,7 +288,9 @@ def locomotion_episodes(
     if quality not in LOCOMOTION_QUALITIES:
         raise ValueError(f"quality must be one of {LOCOMOTION_QUALITIES} for {env_id}, got {quality!r}")
     if quality == "random":
-        space = gym.make(env_id).action_space
+        env = gym.make(env_id)
+        space = env.action_space
+        env.close()
         space.seed(seed)
         return _policy_episodes(env_id, lambda _: space.sample(), n_steps, seed)
     if quality == "medium-replay":

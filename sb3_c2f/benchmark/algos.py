@@ -251,14 +251,15 @@ def prepare(
             f"zoo_configs/{algo}.yml entry {env_id}: the benchmark runner does not support {bad}; remove them "
             "(the runner builds the env itself: a Monitor, the task's time limit, optional demo action scaling)"
         )
-    overrides = dict(env_overrides or {})
+    env_kwargs = dict(hyperparams.get("env_kwargs") or {})
+    overrides = env_overrides or {}
     if overrides.get("obs", "state") != "state":
         pixels = pixel_entry(algo, device, conf_dir)
-        env_kwargs = {**(hyperparams.get("env_kwargs") or {}), **(pixels.pop("env_kwargs", None) or {})}
-        hyperparams = {**hyperparams, **pixels, "policy": "MultiInputPolicy", "env_kwargs": env_kwargs}
-    if overrides:
-        hyperparams = {**hyperparams, "env_kwargs": {**(hyperparams.get("env_kwargs") or {}), **overrides}}
-    env_kwargs = dict(hyperparams.get("env_kwargs") or {})
+        env_kwargs.update(pixels.pop("env_kwargs", None) or {})
+        hyperparams = {**hyperparams, **pixels, "policy": "MultiInputPolicy"}
+    if overrides:  # the grid's options have the last word; the config's entry is written with them
+        env_kwargs.update(overrides)
+        hyperparams = {**hyperparams, "env_kwargs": env_kwargs}
     scaling = None
     if hyperparams.get("demo_action_scaling", False):
         wrapped = DemoActionScaling.from_demos(gym.make(env_id, **env_kwargs), demos, keep_dims=(-1,))
