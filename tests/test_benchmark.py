@@ -402,6 +402,11 @@ def test_ray_backend_writes_the_same_files(tmp_path, tiny_conf):
         header = (out / "results.csv").read_text().splitlines()[0]
     assert trees[0] == trees[1]
     assert "success_rate" in header
+    # Issue 28: Ray's workers start at niceness 15 and lost the CPU to any other work; the runner's own instance
+    # runs them at 0, and run.json says so.
+    for run_json in (tmp_path / "ray").rglob("run.json"):
+        worker = json.loads(run_json.read_text())["worker"]
+        assert worker["niceness"] == 0 and "ray_node" in worker
 
 
 def test_aggregate_iqm_matches_hand_computed_values():

@@ -31,6 +31,8 @@ import json
 import os
 import shutil
 import signal
+import socket
+import sys
 import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
@@ -420,7 +422,7 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
             )
             _write_zoo_config(spec, hyperparams, factory)
         # Where the numbers come from: the code's commit and the CPU (bf16 speed depends on it).
-        provenance = {"commit": source_commit(), "hardware": hardware_info()}
+        provenance = {"commit": source_commit(), "hardware": hardware_info(), "worker": _worker_info()}
         write_json(
             run_dir / "run.json",
             {
@@ -532,6 +534,15 @@ def _demo_rows(model: Any) -> int:
     return int(model.n_demo_rows if rows is None else rows)
 
 
+def _worker_info() -> dict[str, Any]:
+    """Where a run ran: the host, the process's niceness (Ray's workers start at 15) and, under Ray, the node."""
+    info: dict[str, Any] = {"host": socket.gethostname(), "niceness": os.nice(0)}
+    ray = sys.modules.get("ray")
+    if ray is not None and ray.is_initialized():
+        info["ray_node"] = str(ray.get_runtime_context().get_node_id())
+    return info
+
+
 def _register_envs() -> None:
     import c2f_envs  # noqa: F401  (registers the C2F/* tasks, the toy ones included)
 
@@ -574,6 +585,8 @@ def _init_worker(threads: int, parent: int) -> None:
 
 
 OnDone = Callable[[RunSpec, dict[str, Any]], None]
+#: The environment variable of Ray's ``worker_niceness`` setting (default 15), read when a node starts.
+RAY_NICENESS_VARIABLE = "RAY_worker_niceness"
 #: New attempts of a run whose worker process died (a run killed with its pool's other runs counts once each).
 WORKER_RETRIES = 2
 
@@ -703,18 +716,37 @@ def run_ray(
     started = not ray.is_initialized()
     if started:
         if address is None:
+            # Ray starts its workers at niceness 15 (its `worker_niceness`), so any other work on the machine
+            # takes nearly all the CPU from them: 16-30x slower runs beside a busy process (issue 28). The local
+            # instance's workers run at the driver's priority; a user's own setting is kept.
+            os.environ.setdefault(RAY_NICENESS_VARIABLE, "0")
             ray.init(num_cpus=max(os.cpu_count() or 1, threads), include_dashboard=False, log_to_driver=False)
         else:
             ray.init(address=address, log_to_driver=False)
     # The scheduler retries a run whose worker died (as with the local backend): Ray's own task retries are off.
     remote = ray.remote(num_cpus=threads, max_retries=0)(_ray_execute)
+    warned: list[int] = []
+
+    def result_of(ref: Any) -> dict[str, Any]:
+        result = ray.get(ref)
+        niceness = result.get("worker", {}).get("niceness", 0)
+        if niceness > 0 and not warned:
+            warned.append(niceness)
+            print(
+                f"warning: Ray ran a run at niceness {niceness} (Ray's default worker_niceness is 15) and could not "
+                "lower it: other work on that node takes its CPU first. Start each node's Ray with "
+                f"`{RAY_NICENESS_VARIABLE}=0 ray start ...`.",
+                file=sys.stderr,
+            )
+        return result
+
     try:
         schedule(
             specs,
             workers,
             lambda spec: remote.remote(spec),
             lambda refs: ray.wait(refs, num_returns=1, timeout=1.0)[0] if refs else [],
-            ray.get,
+            result_of,
             lambda ref: ray.cancel(ref, force=True),
             on_done,
             on_tick,
@@ -725,5 +757,12 @@ def run_ray(
 
 
 def _ray_execute(spec: RunSpec) -> dict[str, Any]:
+    """:func:`execute` in a Ray worker: its thread budget, at the priority of the machine's other work where the
+    worker may lower it to 0 (Ray's workers start at niceness 15); ``run.json`` records the niceness it ran at."""
     os.environ["OMP_NUM_THREADS"] = str(spec.threads)
+    if os.nice(0) > 0:
+        try:
+            os.setpriority(os.PRIO_PROCESS, 0, 0)
+        except OSError:  # lowering the niceness needs CAP_SYS_NICE: the driver warns
+            pass
     return execute(spec)

@@ -1,0 +1,201 @@
+"""What the Ray backend costs against the local one on one machine (issue 28), and why it once cost 16-30x.
+
+The same tiny grid (issue 28's: ``C2F/MW-reach-v3``, CQN and SAC, 300 steps, 2 demos) is run by the runner's
+command line in a fresh output folder per variant, the variants interleaved round by round:
+
+- ``local``: the process-pool backend;
+- ``ray``: a local Ray instance started by the runner, whose workers now run at the driver's niceness;
+- ``ray_niceness15``: the same with ``RAY_worker_niceness=15``, Ray's default and what the runner used before
+  the fix (given ``--old-limit`` seconds; a run that has not finished by then is reported with its speed so far).
+
+Recorded per variant: the command's wall-clock, each run's ``steps_per_second`` (``progress.json``), the niceness
+each run ran at (``run.json``), and the load average before and after. The niceness matters only when something
+else wants the CPU: at niceness 15 a process gets about 1/30 of a core that a niceness-0 process also wants, so
+the cost shows beside other work (``--load N`` starts N busy-looping processes at niceness 0 for the whole
+measurement, to make that case on an idle machine) and hides on an idle one.
+
+Usage::
+
+    python benchmarks/ray_overhead.py                 # results/ray_overhead.{json,md}
+    python benchmarks/ray_overhead.py --load 2        # beside two busy processes
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from _shared import RESULTS, ROOT, add_numbers, run_meta, write_json
+
+GRID = [
+    "--tasks", "C2F/MW-reach-v3", "--algos", "cqn", "sac", "--seeds", "0", "--steps", "300",
+    "--eval-every", "150", "--eval-episodes", "3", "--demos", "2", "--no-progress",
+]  # fmt: skip
+VARIANTS = {
+    "local": ("local", "0"),
+    "ray": ("ray", None),
+    "ray_niceness15": ("ray", "15"),
+}
+
+
+def busy() -> None:  # pragma: no cover - runs in a child process
+    while True:
+        pass
+
+
+def run_variant(name: str, out: Path, limit: float) -> dict[str, Any]:
+    """One run of the grid under the variant ``name`` in the fresh folder ``out``."""
+    backend, niceness = VARIANTS[name]
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "PYTHONPATH": str(ROOT)}
+    env.pop("RAY_worker_niceness", None)
+    if niceness is not None and backend == "ray":
+        env["RAY_worker_niceness"] = niceness
+    cmd = [sys.executable, "-m", "sb3_c2f.benchmark", *GRID, "--out", str(out), "--backend", backend]
+    load_before = os.getloadavg()[0]
+    start = time.perf_counter()
+    # A session of its own, so that a timed-out command goes with everything it started (its Ray instance too).
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        output, _ = proc.communicate(timeout=limit)
+        returncode: int | None = proc.returncode
+        tail = output.decode(errors="replace")[-1500:]
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        returncode, tail = None, ""
+    wall = time.perf_counter() - start
+    runs = {}
+    for progress in sorted(out.rglob("progress.json")):
+        p = json.loads(progress.read_text())
+        info = json.loads((progress.parent / "run.json").read_text()) if (progress.parent / "run.json").exists() else {}
+        runs[progress.parent.parent.name] = {
+            "status": p.get("status"),
+            "timesteps": p.get("timesteps"),
+            "steps_per_second": p.get("steps_per_second"),
+            "niceness": info.get("worker", {}).get("niceness"),
+        }
+    return {
+        "variant": name,
+        "wall_seconds": wall,
+        "finished": returncode == 0,
+        "returncode": returncode,
+        "runs": runs,
+        "load_before": load_before,
+        "load_after": os.getloadavg()[0],
+        "output_tail": tail if returncode not in (0, None) else "",
+    }
+
+
+def summarise(rounds: list[list[dict[str, Any]]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for name in VARIANTS:
+        mine = [r for round_ in rounds for r in round_ if r["variant"] == name]
+        if not mine:
+            continue
+        sps: dict[str, list[float]] = {}
+        for r in mine:
+            for algo, run in r["runs"].items():
+                if run["steps_per_second"] is not None:
+                    sps.setdefault(algo, []).append(run["steps_per_second"])
+        out[name] = {
+            "wall_seconds_median": statistics.median(r["wall_seconds"] for r in mine),
+            "all_finished": all(r["finished"] for r in mine),
+            "steps_per_second_median": {a: statistics.median(v) for a, v in sps.items()},
+        }
+    if "local" in out:
+        base = out["local"]["wall_seconds_median"]
+        for s in out.values():
+            s["wall_over_local"] = s["wall_seconds_median"] / base if s["all_finished"] else None
+    return out
+
+
+def markdown(results: dict[str, Any]) -> str:
+    meta, summary = results["meta"], results["summary"]
+    lines = [
+        "# The Ray backend against the local one on one machine",
+        "",
+        f"Command: `{meta['command']}` (commit `{meta['commit'][:7]}`, {meta['cpu_count']} cores, "
+        f"{meta['args']['load']} extra busy process(es), load average {results['load_at_start']:.2f} at the start; "
+        f"{meta['args']['rounds']} round(s), variants interleaved, medians).",
+        "",
+        f"Grid: `{' '.join(GRID)}`.",
+        "",
+        "| variant | wall-clock s | / local | CQN steps/s | SAC steps/s | niceness of the runs | finished |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for name, s in summary.items():
+        nice = sorted(
+            {
+                run["niceness"]
+                for round_ in results["rounds"]
+                for r in round_
+                if r["variant"] == name
+                for run in r["runs"].values()
+                if run["niceness"] is not None
+            }
+        )
+        sps = s["steps_per_second_median"]
+        ratio = "—" if s.get("wall_over_local") is None else f"{s['wall_over_local']:.2f}x"
+        wall = f"{s['wall_seconds_median']:.0f}" + ("" if s["all_finished"] else " (stopped)")
+        lines.append(
+            f"| {name} | {wall} | {ratio} | {sps.get('cqn', float('nan')):.2f} | {sps.get('sac', float('nan')):.2f} "
+            f"| {', '.join(map(str, nice)) or '—'} | {'yes' if s['all_finished'] else 'no'} |"
+        )
+    lines += [
+        "",
+        "Ray starts its worker processes at niceness 15 (its `worker_niceness` setting). Beside any niceness-0 work "
+        "(another grid, a test suite, a notebook) the kernel gives such a process about 1/30 of a contended core, "
+        "which is the 16-30x of issue 28; on an idle machine it costs nothing, which is why it hid. The runner now "
+        "starts its local Ray instance with `RAY_worker_niceness=0` (a value the user set is kept), each Ray worker "
+        "lowers its niceness to 0 where it may, `run.json` records the niceness a run ran at (`worker.niceness`), "
+        "and the driver warns when a cluster's node keeps it above 0 (start those nodes with "
+        "`RAY_worker_niceness=0 ray start ...`). What is left of the difference is Ray's start-up (a few seconds "
+        "per command).",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_numbers(parser, rounds=1, load=0, old_limit=240.0)
+    parser.add_argument("--variants", nargs="+", choices=tuple(VARIANTS), default=list(VARIANTS))
+    parser.add_argument("--out", type=Path, default=RESULTS)
+    args = parser.parse_args(argv)
+    load_at_start = os.getloadavg()[0]
+    hogs = [mp.Process(target=busy, daemon=True) for _ in range(args.load)]
+    for hog in hogs:
+        hog.start()
+    rounds = []
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            for i in range(args.rounds):
+                round_ = []
+                for name in args.variants:
+                    limit = args.old_limit if name == "ray_niceness15" else 1800.0
+                    result = run_variant(name, Path(tmp) / f"{name}_{i}", limit)
+                    print(f"{name}: {result['wall_seconds']:.0f} s, finished {result['finished']}", flush=True)
+                    round_.append(result)
+                rounds.append(round_)
+    finally:
+        for hog in hogs:
+            hog.terminate()
+    results = {"meta": run_meta(argparse.Namespace(**{**vars(args), "out": str(args.out)})), "load_at_start": load_at_start, "rounds": rounds, "summary": summarise(rounds)}
+    write_json(args.out / "ray_overhead.json", results)
+    (args.out / "ray_overhead.md").write_text(markdown(results))
+    print(markdown(results))
+    return results
+
+
+if __name__ == "__main__":
+    main()
