@@ -5,14 +5,16 @@ command line in a fresh output folder per variant, the variants interleaved roun
 
 - ``local``: the process-pool backend;
 - ``ray``: a local Ray instance started by the runner, whose workers now run at the driver's niceness;
-- ``ray_niceness15``: the same with ``RAY_worker_niceness=15``, Ray's default and what the runner used before
-  the fix (given ``--old-limit`` seconds; a run that has not finished by then is reported with its speed so far).
+- ``ray_before_fix``: the same with the runner of ``--before`` (default: the commit before the fix), run from a
+  temporary git worktree of it, whose Ray workers keep Ray's default niceness of 15 (given ``--old-limit``
+  seconds; a run that has not finished by then is reported with its speed so far).
 
-Recorded per variant: the command's wall-clock, each run's ``steps_per_second`` (``progress.json``), the niceness
-each run ran at (``run.json``), and the load average before and after. The niceness matters only when something
-else wants the CPU: at niceness 15 a process gets about 1/30 of a core that a niceness-0 process also wants, so
-the cost shows beside other work (``--load N`` starts N busy-looping processes at niceness 0 for the whole
-measurement, to make that case on an idle machine) and hides on an idle one.
+Recorded per variant: the command's wall-clock, each run's ``steps_per_second`` (``progress.json``), the
+niceness of each run's training process (read every 2 s while it runs), and the load average before and after.
+The niceness matters only when something else wants the CPU: at niceness 15 a process gets about 1/30 of a core
+that a niceness-0 process also wants, so the cost shows beside other work (``--load N`` starts N busy-looping
+processes at niceness 0 for the whole measurement, to make that case on an idle machine) and hides on an idle
+one.
 
 Usage::
 
@@ -41,11 +43,10 @@ GRID = [
     "--tasks", "C2F/MW-reach-v3", "--algos", "cqn", "sac", "--seeds", "0", "--steps", "300",
     "--eval-every", "150", "--eval-episodes", "3", "--demos", "2", "--no-progress",
 ]  # fmt: skip
-VARIANTS = {
-    "local": ("local", "0"),
-    "ray": ("ray", None),
-    "ray_niceness15": ("ray", "15"),
-}
+#: variant -> (backend, whether it runs the code of ``--before``)
+VARIANTS = {"local": ("local", False), "ray": ("ray", False), "ray_before_fix": ("ray", True)}
+#: The commit before issue 28's fix of the Ray workers' niceness.
+BEFORE_FIX = "5616975"
 
 
 def busy() -> None:  # pragma: no cover - runs in a child process
@@ -53,39 +54,49 @@ def busy() -> None:  # pragma: no cover - runs in a child process
         pass
 
 
-def run_variant(name: str, out: Path, limit: float) -> dict[str, Any]:
-    """One run of the grid under the variant ``name`` in the fresh folder ``out``."""
-    backend, niceness = VARIANTS[name]
-    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "PYTHONPATH": str(ROOT)}
+def run_variant(name: str, out: Path, limit: float, before: Path | None) -> dict[str, Any]:
+    """One run of the grid under the variant ``name`` in the fresh folder ``out`` (``before``: the worktree of
+    the old code, for the variant that runs it)."""
+    backend, old_code = VARIANTS[name]
+    code = before if old_code and before is not None else ROOT
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "PYTHONPATH": str(code)}
     env.pop("RAY_worker_niceness", None)
-    if niceness is not None and backend == "ray":
-        env["RAY_worker_niceness"] = niceness
     cmd = [sys.executable, "-m", "sb3_c2f.benchmark", *GRID, "--out", str(out), "--backend", backend]
     load_before = os.getloadavg()[0]
     start = time.perf_counter()
     # A session of its own, so that a timed-out command goes with everything it started (its Ray instance too).
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
-    try:
-        output, _ = proc.communicate(timeout=limit)
-        returncode: int | None = proc.returncode
-        tail = output.decode(errors="replace")[-1500:]
-    except subprocess.TimeoutExpired:
+    observed: dict[str, set[int]] = {}  # the niceness of each run's training process, read while it runs
+    returncode: int | None = None
+    while returncode is None and time.perf_counter() - start < limit:
+        try:
+            returncode = proc.wait(timeout=2.0)
+        except subprocess.TimeoutExpired:
+            for progress in out.rglob("progress.json"):
+                try:
+                    pid = json.loads(progress.read_text())["pid"]
+                    observed.setdefault(progress.parent.parent.name, set()).add(os.getpriority(os.PRIO_PROCESS, pid))
+                except (OSError, ValueError, KeyError):  # half written, or the process just ended
+                    pass
+    if returncode is None:
         os.killpg(proc.pid, signal.SIGKILL)
-        proc.communicate()
-        returncode, tail = None, ""
+    assert proc.stdout is not None
+    tail = proc.stdout.read().decode(errors="replace")[-1500:]
+    proc.wait()
     wall = time.perf_counter() - start
     runs = {}
     for progress in sorted(out.rglob("progress.json")):
         p = json.loads(progress.read_text())
-        info = json.loads((progress.parent / "run.json").read_text()) if (progress.parent / "run.json").exists() else {}
-        runs[progress.parent.parent.name] = {
+        algo = progress.parent.parent.name
+        runs[algo] = {
             "status": p.get("status"),
             "timesteps": p.get("timesteps"),
             "steps_per_second": p.get("steps_per_second"),
-            "niceness": info.get("worker", {}).get("niceness"),
+            "niceness": sorted(observed.get(algo, ())),
         }
     return {
         "variant": name,
+        "code": "before" if code != ROOT else "current",
         "wall_seconds": wall,
         "finished": returncode == 0,
         "returncode": returncode,
@@ -136,12 +147,12 @@ def markdown(results: dict[str, Any]) -> str:
     for name, s in summary.items():
         nice = sorted(
             {
-                run["niceness"]
+                n
                 for round_ in results["rounds"]
                 for r in round_
                 if r["variant"] == name
                 for run in r["runs"].values()
-                if run["niceness"] is not None
+                for n in run["niceness"]
             }
         )
         sps = s["steps_per_second_median"]
@@ -170,6 +181,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_numbers(parser, rounds=1, load=0, old_limit=240.0)
     parser.add_argument("--variants", nargs="+", choices=tuple(VARIANTS), default=list(VARIANTS))
+    parser.add_argument("--before", default=BEFORE_FIX, help="the commit whose runner ray_before_fix runs")
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
     load_at_start = os.getloadavg()[0]
@@ -179,18 +191,30 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     rounds = []
     try:
         with tempfile.TemporaryDirectory() as tmp:
+            before = None
+            if "ray_before_fix" in args.variants:
+                before = Path(tmp) / "before"
+                git = ["git", "-C", str(ROOT), "worktree"]
+                subprocess.run([*git, "add", "--detach", str(before), args.before], check=True, capture_output=True)
             for i in range(args.rounds):
                 round_ = []
                 for name in args.variants:
-                    limit = args.old_limit if name == "ray_niceness15" else 1800.0
-                    result = run_variant(name, Path(tmp) / f"{name}_{i}", limit)
+                    limit = args.old_limit if name == "ray_before_fix" else 1800.0
+                    result = run_variant(name, Path(tmp) / f"{name}_{i}", limit, before)
                     print(f"{name}: {result['wall_seconds']:.0f} s, finished {result['finished']}", flush=True)
                     round_.append(result)
                 rounds.append(round_)
+            if before is not None:
+                subprocess.run([*git, "remove", "--force", str(before)], check=True, capture_output=True)
     finally:
         for hog in hogs:
             hog.terminate()
-    results = {"meta": run_meta(argparse.Namespace(**{**vars(args), "out": str(args.out)})), "load_at_start": load_at_start, "rounds": rounds, "summary": summarise(rounds)}
+    results = {
+        "meta": run_meta(argparse.Namespace(**{**vars(args), "out": str(args.out)})),
+        "load_at_start": load_at_start,
+        "rounds": rounds,
+        "summary": summarise(rounds),
+    }
     write_json(args.out / "ray_overhead.json", results)
     (args.out / "ray_overhead.md").write_text(markdown(results))
     print(markdown(results))

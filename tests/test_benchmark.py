@@ -314,11 +314,12 @@ def test_a_run_that_dies_after_a_checkpoint_resumes_there(tmp_path, tiny_conf, m
     assert info["resumed"][0]["n_demo_rows"] == state["n_demo_rows"] >= 2
 
 
-def _start_grid_until_a_checkpoint(tmp_path: Path, tiny_conf: Path, steps: int):
+def _start_grid_until_a_checkpoint(tmp_path: Path, tiny_conf: Path, steps: int, backend: str = "local"):
     """A ``steps``-step SAC grid in a subprocess, returned once its run has a checkpoint at step 100 or later:
     ``(proc, cmd, run_dir, checkpoint state)``."""
     out = tmp_path / "bench"
-    cmd = [sys.executable, "-m", "sb3_c2f.benchmark", *_args(out, tiny_conf, ["sac"], steps, checkpoint_every="100")]
+    args = _args(out, tiny_conf, ["sac"], steps, checkpoint_every="100", backend=backend)
+    cmd = [sys.executable, "-m", "sb3_c2f.benchmark", *args]
     run_dir = out / "sac" / "C2F-FineReach-v0_1"
     latest = run_dir / "checkpoint" / "latest.json"
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=_env())
@@ -336,6 +337,23 @@ def _start_grid_until_a_checkpoint(tmp_path: Path, tiny_conf: Path, steps: int):
     return proc, cmd, run_dir, state
 
 
+def _wait_for_exit(pid: int, seconds: float = 30.0) -> bool:
+    for _ in range(int(seconds * 10)):
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return True
+        time.sleep(0.1)
+    return False
+
+
+def _assert_resumed_once_complete(run_dir: Path, steps: int) -> None:
+    ev = load_evaluations(run_dir / "evaluations.npz")
+    assert ev["timesteps"].tolist() == list(range(0, steps + 1, 100))  # none missing, none repeated
+    info = json.loads((run_dir / "run.json").read_text())
+    assert info["status"] == "finished" and len(info["resumed"]) == 1
+
+
 @pytest.mark.slow
 def test_resume_after_sigkill_keeps_the_eval_schedule_and_demo_store(tmp_path, tiny_conf):
     steps = 400
@@ -345,14 +363,7 @@ def test_resume_after_sigkill_keeps_the_eval_schedule_and_demo_store(tmp_path, t
     proc.wait(timeout=30)
     # The pool worker dies with the command (PR_SET_PDEATHSIG), so nothing trains the run any more.
     worker = json.loads((run_dir / "progress.json").read_text())["pid"]
-    for _ in range(100):
-        try:
-            os.kill(worker, 0)
-        except ProcessLookupError:
-            break
-        time.sleep(0.1)
-    else:
-        pytest.fail("the worker outlived the killed command")
+    assert _wait_for_exit(worker, 10.0), "the worker outlived the killed command"
     state = json.loads(latest.read_text())
     killed_at = load_evaluations(run_dir / "evaluations.npz")["timesteps"].tolist()
     assert killed_at[: len(state["history"])] == [h["timesteps"] for h in state["history"]]
@@ -385,10 +396,69 @@ def test_a_killed_worker_is_replaced_and_its_run_resumes(tmp_path, tiny_conf):
     os.kill(worker, signal.SIGKILL)
     _, stderr = proc.communicate(timeout=300)
     assert proc.returncode == 0, stderr.decode()[-3000:]
-    ev = load_evaluations(run_dir / "evaluations.npz")
-    assert ev["timesteps"].tolist() == list(range(0, steps + 1, 100))  # none missing, none repeated
-    info = json.loads((run_dir / "run.json").read_text())
-    assert info["status"] == "finished" and len(info["resumed"]) == 1
+    _assert_resumed_once_complete(run_dir, steps)
+
+
+@pytest.mark.slow
+def test_ray_a_killed_worker_is_retried_and_its_run_resumes(tmp_path, tiny_conf):
+    """Issue 28 under Ray: SIGKILL of the Ray worker mid-run; Ray's own retries are off, the scheduler submits
+    the run again and it resumes from its checkpoint."""
+    pytest.importorskip("ray")
+    steps = 400
+    proc, _, run_dir, _ = _start_grid_until_a_checkpoint(tmp_path, tiny_conf, steps, backend="ray")
+    worker = json.loads((run_dir / "progress.json").read_text())["pid"]
+    assert worker != proc.pid
+    os.kill(worker, signal.SIGKILL)
+    _, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 0, stderr.decode()[-3000:]
+    _assert_resumed_once_complete(run_dir, steps)
+
+
+@pytest.mark.slow
+def test_ray_driver_killed_then_restarted_resumes_the_run(tmp_path, tiny_conf):
+    """Issue 28 under Ray: SIGKILL of the command; its Ray instance and the run's worker go with it (no process
+    left training, the run's lock free), and the same command again resumes the run from its checkpoint."""
+    pytest.importorskip("ray")
+    steps = 400
+    proc, cmd, run_dir, _ = _start_grid_until_a_checkpoint(tmp_path, tiny_conf, steps, backend="ray")
+    worker = json.loads((run_dir / "progress.json").read_text())["pid"]
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    assert _wait_for_exit(worker), "the Ray worker outlived the killed command"
+    result = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=_env())
+    assert result.returncode == 0, result.stderr[-3000:]
+    _assert_resumed_once_complete(run_dir, steps)
+
+
+@pytest.mark.slow
+def test_ray_two_nodes_on_one_machine_share_the_grid(tmp_path, tiny_conf, monkeypatch):
+    """Issue 28: a cluster of two nodes (one CPU each) on this machine, reached with ``--ray-address``: the grid is
+    spread over both, a run with a bad config fails alone (its error in run.json), and the files are those of the
+    local backend."""
+    pytest.importorskip("ray")
+    from ray.cluster_utils import Cluster
+
+    (tiny_conf / "td3.yml").write_text(yaml.safe_dump({TASK: {"policy": "MlpPolicy", "no_such_argument": 1}}))
+    algos_ = ["cqn", "sac", "td3"]
+    monkeypatch.setenv("RAY_worker_niceness", "0")  # as the docs' `ray start` recipe does
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1, "include_dashboard": False})
+    try:
+        cluster.add_node(num_cpus=1)
+        cluster.wait_for_nodes()
+        out = tmp_path / "ray2"
+        args = _args(out, tiny_conf, algos_, 100, workers="2", backend="ray", ray_address=cluster.address)
+        assert cli.main(args) == 1  # the bad config's run
+    finally:
+        cluster.shutdown()
+    assert cli.main(_args(tmp_path / "local", tiny_conf, algos_, 100, workers="2")) == 1
+    trees = [sorted(str(p.relative_to(o)) for p in o.rglob("*") if p.is_file()) for o in (out, tmp_path / "local")]
+    assert trees[0] == trees[1]
+    info = {p.parent.parent.name: json.loads(p.read_text()) for p in out.rglob("run.json")}
+    assert info["td3"]["status"] == "failed" and "no_such_argument" in info["td3"]["error"]
+    workers = [info[a]["worker"] for a in ("cqn", "sac")]
+    assert all(info[a]["status"] == "finished" for a in ("cqn", "sac"))
+    assert len({w["ray_node"] for w in workers}) == 2  # one run on each node
+    assert all(w["niceness"] == 0 for w in workers)
 
 
 @pytest.mark.slow
