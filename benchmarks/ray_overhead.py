@@ -54,6 +54,12 @@ def busy() -> None:  # pragma: no cover - runs in a child process
         pass
 
 
+def autogroup() -> str:
+    """Whether Linux's autogroup scheduling is on (niceness then counts only among a session's processes)."""
+    path = Path("/proc/sys/kernel/sched_autogroup_enabled")
+    return {"1": "on", "0": "off"}.get(path.read_text().strip(), "unknown") if path.exists() else "unknown"
+
+
 def run_variant(name: str, out: Path, limit: float, before: Path | None) -> dict[str, Any]:
     """One run of the grid under the variant ``name`` in the fresh folder ``out`` (``before``: the worktree of
     the old code, for the variant that runs it)."""
@@ -64,8 +70,10 @@ def run_variant(name: str, out: Path, limit: float, before: Path | None) -> dict
     cmd = [sys.executable, "-m", "sb3_c2f.benchmark", *GRID, "--out", str(out), "--backend", backend]
     load_before = os.getloadavg()[0]
     start = time.perf_counter()
-    # A session of its own, so that a timed-out command goes with everything it started (its Ray instance too).
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    # A process group of its own, so that a timed-out command goes with everything it started (its Ray instance
+    # too); not a session of its own: with Linux's autogroup scheduling niceness counts only within a session, and a
+    # command in a new session would be shielded from the other work that the measurement is about.
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, process_group=0)
     observed: dict[str, set[int]] = {}  # the niceness of each run's training process, read while it runs
     returncode: int | None = None
     while returncode is None and time.perf_counter() - start < limit:
@@ -136,7 +144,8 @@ def markdown(results: dict[str, Any]) -> str:
         "# The Ray backend against the local one on one machine",
         "",
         f"Command: `{meta['command']}` (commit `{meta['commit'][:7]}`, {meta['cpu_count']} cores, "
-        f"{meta['args']['load']} extra busy process(es), load average {results['load_at_start']:.2f} at the start; "
+        f"{meta['args']['load']} extra busy process(es), autogroup scheduling {meta['autogroup']}, "
+        f"load average {results['load_at_start']:.2f} at the start; "
         f"{meta['args']['rounds']} round(s), variants interleaved, medians).",
         "",
         f"Grid: `{' '.join(GRID)}`.",
@@ -210,7 +219,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         for hog in hogs:
             hog.terminate()
     results = {
-        "meta": run_meta(argparse.Namespace(**{**vars(args), "out": str(args.out)})),
+        "meta": run_meta(argparse.Namespace(**{**vars(args), "out": str(args.out)}), autogroup=autogroup()),
         "load_at_start": load_at_start,
         "rounds": rounds,
         "summary": summarise(rounds),
