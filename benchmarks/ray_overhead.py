@@ -54,6 +54,18 @@ def busy() -> None:  # pragma: no cover - runs in a child process
         pass
 
 
+def ray_workers() -> list[int]:
+    """The pids of the Ray worker processes on this machine (their command line starts with ``ray::``)."""
+    pids = []
+    for cmdline in Path("/proc").glob("[0-9]*/cmdline"):
+        try:
+            if cmdline.read_bytes().startswith(b"ray::"):
+                pids.append(int(cmdline.parent.name))
+        except OSError:
+            pass
+    return pids
+
+
 def autogroup() -> str:
     """Whether Linux's autogroup scheduling is on (niceness then counts only among a session's processes)."""
     path = Path("/proc/sys/kernel/sched_autogroup_enabled")
@@ -86,13 +98,18 @@ def run_variant(name: str, out: Path, limit: float, before: Path | None) -> dict
                     observed.setdefault(progress.parent.parent.name, set()).add(os.getpriority(os.PRIO_PROCESS, pid))
                 except (OSError, ValueError, KeyError):  # half written, or the process just ended
                     pass
+            for pid in ray_workers():
+                try:
+                    observed.setdefault("ray workers", set()).add(os.getpriority(os.PRIO_PROCESS, pid))
+                except OSError:
+                    pass
     if returncode is None:
         os.killpg(proc.pid, signal.SIGKILL)
     assert proc.stdout is not None
     tail = proc.stdout.read().decode(errors="replace")[-1500:]
     proc.wait()
     wall = time.perf_counter() - start
-    runs = {}
+    runs: dict[str, Any] = {"ray workers": {"niceness": sorted(observed.get("ray workers", ()))}}
     for progress in sorted(out.rglob("progress.json")):
         p = json.loads(progress.read_text())
         algo = progress.parent.parent.name
@@ -124,12 +141,15 @@ def summarise(rounds: list[list[dict[str, Any]]]) -> dict[str, Any]:
         sps: dict[str, list[float]] = {}
         for r in mine:
             for algo, run in r["runs"].items():
-                if run["steps_per_second"] is not None:
+                if run.get("steps_per_second") is not None:
                     sps.setdefault(algo, []).append(run["steps_per_second"])
         out[name] = {
             "wall_seconds_median": statistics.median(r["wall_seconds"] for r in mine),
             "all_finished": all(r["finished"] for r in mine),
             "steps_per_second_median": {a: statistics.median(v) for a, v in sps.items()},
+            "env_steps_done_median": statistics.median(
+                sum(run.get("timesteps") or 0 for run in r["runs"].values()) for r in mine
+            ),
         }
     if "local" in out:
         base = out["local"]["wall_seconds_median"]
@@ -150,7 +170,8 @@ def markdown(results: dict[str, Any]) -> str:
         "",
         f"Grid: `{' '.join(GRID)}`.",
         "",
-        "| variant | wall-clock s | / local | CQN steps/s | SAC steps/s | niceness of the runs | finished |",
+        "| variant | wall-clock s | / local | env steps done (of 600) | CQN steps/s | SAC steps/s "
+        "| niceness seen (runs, Ray workers) |",
         "| --- | --- | --- | --- | --- | --- | --- |",
     ]
     for name, s in summary.items():
@@ -161,26 +182,30 @@ def markdown(results: dict[str, Any]) -> str:
                 for r in round_
                 if r["variant"] == name
                 for run in r["runs"].values()
-                for n in run["niceness"]
+                for n in run.get("niceness", ())
             }
         )
         sps = s["steps_per_second_median"]
         ratio = "—" if s.get("wall_over_local") is None else f"{s['wall_over_local']:.2f}x"
         wall = f"{s['wall_seconds_median']:.0f}" + ("" if s["all_finished"] else " (stopped)")
+        speeds = " | ".join(f"{sps[a]:.2f}" if a in sps else "—" for a in ("cqn", "sac"))
         lines.append(
-            f"| {name} | {wall} | {ratio} | {sps.get('cqn', float('nan')):.2f} | {sps.get('sac', float('nan')):.2f} "
-            f"| {', '.join(map(str, nice)) or '—'} | {'yes' if s['all_finished'] else 'no'} |"
+            f"| {name} | {wall} | {ratio} | {s['env_steps_done_median']:.0f} | {speeds} "
+            f"| {', '.join(map(str, nice)) or '—'} |"
         )
     lines += [
         "",
-        "Ray starts its worker processes at niceness 15 (its `worker_niceness` setting). Beside any niceness-0 work "
-        "(another grid, a test suite, a notebook) the kernel gives such a process about 1/30 of a contended core, "
-        "which is the 16-30x of issue 28; on an idle machine it costs nothing, which is why it hid. The runner now "
-        "starts its local Ray instance with `RAY_worker_niceness=0` (a value the user set is kept), each Ray worker "
-        "lowers its niceness to 0 where it may, `run.json` records the niceness a run ran at (`worker.niceness`), "
-        "and the driver warns when a cluster's node keeps it above 0 (start those nodes with "
+        "Ray starts its worker processes at niceness 15 (its `worker_niceness` setting). Beside niceness-0 work "
+        "the kernel gives such a process about 1/30 of a contended core: the 16-30x of issue 28, which was measured "
+        "while other runs used this machine; on an idle machine it costs nothing, which is why it hid. With Linux's "
+        "autogroup scheduling (on here) niceness counts only among the processes of one session, so the starving "
+        "needs the other work in the same session as the Ray instance (a second grid from the same shell, as in "
+        "the issue, or `--load` here); with autogroup off, any other work will do. The runner now starts its local "
+        "Ray instance with `RAY_worker_niceness=0` (a value the user set is kept), each Ray worker lowers its "
+        "niceness to 0 where it may, `run.json` records the niceness a run ran at (`worker.niceness`), and the "
+        "driver warns when a cluster's node keeps it above 0 (start those nodes with "
         "`RAY_worker_niceness=0 ray start ...`). What is left of the difference is Ray's start-up (a few seconds "
-        "per command).",
+        "per command) and noise.",
         "",
     ]
     return "\n".join(lines)
