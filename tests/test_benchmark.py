@@ -22,7 +22,7 @@ from stable_baselines3.common.logger import configure
 import c2f_envs
 import c2f_envs.toy  # noqa: F401
 from sb3_c2f import CQN
-from sb3_c2f.benchmark import algos, cli, report
+from sb3_c2f.benchmark import algos, cli, report, runner
 from sb3_c2f.benchmark.evaluation import load_evaluations
 from sb3_c2f.benchmark.runner import RunSpec, execute, schedule
 from sb3_c2f.common.buffers import DemoReplayBuffer
@@ -211,6 +211,22 @@ def test_scheduler_retries_a_run_whose_worker_died_and_not_one_that_failed_by_it
     assert done["cqn"] == {"status": "finished"} and done["bc"] == {"status": "finished"}
     assert done["sac"] == {"status": "failed", "error": "bad config"}  # not retried
     assert done["td3"]["status"] == "failed" and "died 3 times" in done["td3"]["error"]
+
+
+def test_ray_workers_lower_their_niceness_where_they_may_and_the_driver_warns_once(capsys):
+    """Issue 28: Ray's workers start at niceness 15; a worker lowers it where permitted, and a run that still ran
+    above 0 gets one warning naming the fix."""
+    code = "import os; os.nice(5); from sb3_c2f.benchmark.runner import lower_niceness; print(lower_niceness())"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=_env(), check=True)
+    may_lower = os.geteuid() == 0  # root (or CAP_SYS_NICE) may raise a process's priority again
+    assert int(done.stdout.split()[-1]) == (0 if may_lower else 5)
+    warned: list[int] = []
+    runner.warn_niceness({"worker": {"niceness": 0}}, warned)
+    assert capsys.readouterr().err == ""
+    runner.warn_niceness({"worker": {"niceness": 15}}, warned)
+    runner.warn_niceness({"worker": {"niceness": 15}}, warned)
+    err = capsys.readouterr().err
+    assert err.count("warning:") == 1 and "RAY_worker_niceness=0 ray start" in err
 
 
 def test_changed_settings_are_refused(tmp_path, tiny_conf):

@@ -729,15 +729,7 @@ def run_ray(
 
     def result_of(ref: Any) -> dict[str, Any]:
         result = ray.get(ref)
-        niceness = result.get("worker", {}).get("niceness", 0)
-        if niceness > 0 and not warned:
-            warned.append(niceness)
-            print(
-                f"warning: Ray ran a run at niceness {niceness} (Ray's default worker_niceness is 15) and could not "
-                "lower it: other work on that node takes its CPU first. Start each node's Ray with "
-                f"`{RAY_NICENESS_VARIABLE}=0 ray start ...`.",
-                file=sys.stderr,
-            )
+        warn_niceness(result, warned)
         return result
 
     try:
@@ -756,13 +748,33 @@ def run_ray(
             ray.shutdown()
 
 
+def warn_niceness(result: dict[str, Any], warned: list[int]) -> None:
+    """Print one warning (the first time, ``warned`` remembers) when a run's ``run.json`` says it ran above
+    niceness 0, naming the fix."""
+    niceness = result.get("worker", {}).get("niceness", 0)
+    if niceness > 0 and not warned:
+        warned.append(niceness)
+        print(
+            f"warning: Ray ran a run at niceness {niceness} (Ray's default worker_niceness is 15) and could not "
+            "lower it: other work on that node takes its CPU first. Start each node's Ray with "
+            f"`{RAY_NICENESS_VARIABLE}=0 ray start ...`.",
+            file=sys.stderr,
+        )
+
+
+def lower_niceness() -> int:
+    """Bring this process to niceness 0 where it may (root or ``CAP_SYS_NICE``); returns the niceness it has."""
+    if os.nice(0) > 0:
+        try:
+            os.setpriority(os.PRIO_PROCESS, 0, 0)
+        except OSError:  # not permitted: the driver warns
+            pass
+    return os.nice(0)
+
+
 def _ray_execute(spec: RunSpec) -> dict[str, Any]:
     """:func:`execute` in a Ray worker: its thread budget, at the priority of the machine's other work where the
     worker may lower it to 0 (Ray's workers start at niceness 15); ``run.json`` records the niceness it ran at."""
     os.environ["OMP_NUM_THREADS"] = str(spec.threads)
-    if os.nice(0) > 0:
-        try:
-            os.setpriority(os.PRIO_PROCESS, 0, 0)
-        except OSError:  # lowering the niceness needs CAP_SYS_NICE: the driver warns
-            pass
+    lower_niceness()
     return execute(spec)
