@@ -61,3 +61,13 @@ def test_cost_script_refuses_cuda_without_a_device(tmp_path, monkeypatch):
     monkeypatch.setattr(cost.th.cuda, "is_available", lambda: False)  # as on a machine without a GPU
     with pytest.raises(SystemExit, match="no CUDA device"):
         cost.main(["--quick", "--device", "cuda", "--out", str(tmp_path)])
+
+
+def test_update_levers_script_times_the_fused_step_against_the_shipped_one(tmp_path):
+    """benchmarks/update_levers.py (issue 29): same loss on the same batch, every variant and part timed."""
+    levers = load_benchmark_script("update_levers")
+    results = levers.main(["--quick", "--out", str(tmp_path)])
+    assert set(results["update_ms"]) == {"eager", "fused_adamw"}
+    assert results["first_loss"]["fused_adamw"] == pytest.approx(results["first_loss"]["eager"], rel=1e-4)
+    assert all(v > 0 for v in results["parts_ms"].values())
+    assert (tmp_path / "update_levers.md").read_text().startswith("# Issue 29's levers")
