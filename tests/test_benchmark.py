@@ -402,26 +402,15 @@ def test_resume_after_sigkill_keeps_the_eval_schedule_and_demo_store(tmp_path, t
 
 
 @pytest.mark.slow
-def test_a_killed_worker_is_replaced_and_its_run_resumes(tmp_path, tiny_conf):
-    """Issue 28: SIGKILL of the pool worker mid-run (not of the command): the command makes a new pool, the run
-    resumes from its checkpoint and finishes, no evaluation lost or repeated."""
+@pytest.mark.parametrize("backend", ["local", "ray"])
+def test_a_killed_worker_is_replaced_and_its_run_resumes(tmp_path, tiny_conf, backend):
+    """Issue 28: SIGKILL of the worker mid-run (not of the command): the local backend makes a new pool, under Ray
+    (its own retries off) the scheduler submits the run again; it resumes from its checkpoint and finishes, no
+    evaluation lost or repeated."""
+    if backend == "ray":
+        pytest.importorskip("ray")
     steps = 400
-    proc, _, run_dir, _ = _start_grid_until_a_checkpoint(tmp_path, tiny_conf, steps)
-    worker = json.loads((run_dir / "progress.json").read_text())["pid"]
-    assert worker != proc.pid
-    os.kill(worker, signal.SIGKILL)
-    _, stderr = proc.communicate(timeout=300)
-    assert proc.returncode == 0, stderr.decode()[-3000:]
-    _assert_resumed_once_complete(run_dir, steps)
-
-
-@pytest.mark.slow
-def test_ray_a_killed_worker_is_retried_and_its_run_resumes(tmp_path, tiny_conf):
-    """Issue 28 under Ray: SIGKILL of the Ray worker mid-run; Ray's own retries are off, the scheduler submits
-    the run again and it resumes from its checkpoint."""
-    pytest.importorskip("ray")
-    steps = 400
-    proc, _, run_dir, _ = _start_grid_until_a_checkpoint(tmp_path, tiny_conf, steps, backend="ray")
+    proc, _, run_dir, _ = _start_grid_until_a_checkpoint(tmp_path, tiny_conf, steps, backend=backend)
     worker = json.loads((run_dir / "progress.json").read_text())["pid"]
     assert worker != proc.pid
     os.kill(worker, signal.SIGKILL)
