@@ -45,3 +45,36 @@ def test_zoo_train_writes_zoo_log_layout(tmp_path):
     evaluations = np.load(run_dir / "evaluations.npz")
     assert evaluations["timesteps"].tolist() == [30, 60]
     assert (tmp_path / "logs" / "demos" / "C2F_FineReach-v0_2.npz").exists()
+
+
+D4RL_DATASETS = [f"{env}-{quality}" for env in ("hopper", "halfcheetah", "walker2d")
+                 for quality in ("medium", "medium-replay", "medium-expert")]  # fmt: skip
+D4RL_ENVS = {"hopper": "Hopper-v5", "halfcheetah": "HalfCheetah-v5", "walker2d": "Walker2d-v5"}
+
+
+@pytest.mark.parametrize("dataset", D4RL_DATASETS)
+def test_d4rl_configs_build_each_method_with_the_authors_settings(dataset):
+    """Issue 24: zoo_configs/d4rl/<dataset>/{arsq,cqn}.yml (the ARSQ paper's per-dataset D4RL values) build their
+    models on the Gymnasium env, every entry key an argument, the whole dataset as BC data, 1-step returns."""
+    import gymnasium as gym
+
+    from sb3_c2f.benchmark import algos
+    from sb3_c2f.zoo import read_entry
+
+    env_id = D4RL_ENVS[dataset.split("-")[0]]
+    env = gym.make(env_id)
+    levels_bins = set()
+    for name, cls in (("arsq", ARSQ), ("cqn", CQN)):
+        found = read_entry(ROOT / "zoo_configs" / "d4rl" / dataset / f"{name}.yml", env_id)
+        assert found is not None and not found[1], f"{dataset}/{name}.yml has no {env_id} entry"
+        entry = found[0]
+        kwargs = algos.model_kwargs(name, entry, env.action_space, env.observation_space, budget=1000)
+        # Narrow layers of the same depth: the orthogonal init of a 512 x (dims x 41 x 51) head takes seconds.
+        depth = len(kwargs["policy_kwargs"]["net_arch"])
+        kwargs["policy_kwargs"] = {**kwargs["policy_kwargs"], "net_arch": [16] * depth}
+        model = cls(entry["policy"], env, **{**kwargs, "buffer_size": 2000})
+        assert model.bc_data == "all" and model.n_steps == 1 and model.rl_coef == 1.0
+        assert model.bc_coef == entry["bc_coef"] and model.bc_loss == entry["bc_loss"]
+        levels_bins.add((model.policy.levels, model.policy.bins))
+    assert levels_bins == {(2, 7) if dataset.startswith("hopper") else (1, 41)}  # one action grid for both methods
+    env.close()
