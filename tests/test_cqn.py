@@ -333,3 +333,15 @@ def test_precision_a_seeded_short_run_resolves_targets_to_the_finest_level():
         action, _ = model.predict(obs, deterministic=True)
         wins += bool(env.step(action)[4]["is_success"])
     assert wins / 200 >= 0.9, wins / 200
+
+
+def test_critic_streams_start_orthogonal_and_heads_at_zero():
+    """The authors' init: orthogonal stream layers, zero heads (every bin starts level, acting uniformly random)."""
+    critic = CQNCritic(part_dims=[5], action_dim=2, levels=3, bins=41, num_atoms=11, net_arch=[16, 16], trunk_dim=8)
+    for stream in (critic.advantage_stream, critic.value_stream):
+        for layer in (m for m in stream.modules() if isinstance(m, th.nn.Linear)):
+            w = layer.weight.detach()
+            rows = w if w.shape[0] <= w.shape[1] else w.T
+            assert th.allclose(rows @ rows.T, th.eye(rows.shape[0]), atol=1e-5)
+    for head in (critic.advantage, critic.value):
+        assert not head.weight.any() and not head.bias.any()
