@@ -85,7 +85,9 @@ def run_variant(name: str, out: Path, limit: float, before: Path | None) -> dict
     # A process group of its own, so that a timed-out command goes with everything it started (its Ray instance
     # too); not a session of its own: with Linux's autogroup scheduling niceness counts only within a session, and a
     # command in a new session would be shielded from the other work that the measurement is about.
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, process_group=0)
+    log_path = out.with_suffix(".log")  # a file, not a pipe: a full pipe would stall the command
+    log = log_path.open("wb")
+    proc = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, process_group=0)
     observed: dict[str, set[int]] = {}  # the niceness of each run's training process, read while it runs
     returncode: int | None = None
     while returncode is None and time.perf_counter() - start < limit:
@@ -105,9 +107,9 @@ def run_variant(name: str, out: Path, limit: float, before: Path | None) -> dict
                     pass
     if returncode is None:
         os.killpg(proc.pid, signal.SIGKILL)
-    assert proc.stdout is not None
-    tail = proc.stdout.read().decode(errors="replace")[-1500:]
     proc.wait()
+    log.close()
+    tail = log_path.read_text(errors="replace")[-1500:]
     wall = time.perf_counter() - start
     runs: dict[str, Any] = {"ray workers": {"niceness": sorted(observed.get("ray workers", ()))}}
     for progress in sorted(out.rglob("progress.json")):

@@ -716,9 +716,10 @@ def run_ray(
     started = not ray.is_initialized()
     if started:
         if address is None:
-            # Ray starts its workers at niceness 15 (its `worker_niceness`), so any other work on the machine
-            # takes nearly all the CPU from them: 16-30x slower runs beside a busy process (issue 28). The local
-            # instance's workers run at the driver's priority; a user's own setting is kept.
+            # Ray starts its workers at niceness 15 (its `worker_niceness`), so other niceness-0 work (in the same
+            # session, where Linux's autogroup scheduling is on) takes nearly all the CPU from them: 16-30x slower
+            # runs beside a busy process (issue 28). The local instance's workers run at the driver's priority; a
+            # user's own setting is kept.
             os.environ.setdefault(RAY_NICENESS_VARIABLE, "0")
             ray.init(num_cpus=max(os.cpu_count() or 1, threads), include_dashboard=False, log_to_driver=False)
         else:
