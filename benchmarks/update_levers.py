@@ -29,15 +29,15 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import time
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import torch as th
 from _shared import RESULTS, add_numbers, run_meta, write_json
-from cost import c2f_model
+from cost import c2f_model, interleaved
 from stable_baselines3.common.utils import polyak_update
 
 from sb3_c2f import CQN
@@ -66,26 +66,17 @@ def first_loss(model: CQN, state: dict[str, Any], batch: Any) -> float:
     return float(model._update(batch)["loss"])
 
 
-def timed(calls: dict[str, tuple[Callable[[], Any], int]], rounds: int) -> dict[str, float]:
-    """Median ms per call of each entry, the entries interleaved round by round."""
-    samples: dict[str, list[float]] = {k: [] for k in calls}
-    for _ in range(rounds):
-        for key, (fn, n) in calls.items():
-            start = time.perf_counter()
-            for _ in range(n):
-                fn()
-            samples[key].append((time.perf_counter() - start) / n * 1000)
-    return {k: statistics.median(v) for k, v in samples.items()}
-
-
 def step_parts(model: CQN, rounds: int) -> dict[str, float]:
     """The AdamW step and the Polyak update alone, over the critic's parameters (random gradients)."""
     params, targets = list(model.critic.parameters()), list(model.critic_target.parameters())
     copies = [p.detach().clone().requires_grad_(True) for p in params]
     for p in copies:
         p.grad = th.randn_like(p)
-    opts = {k: th.optim.AdamW(copies, lr=1e-4, weight_decay=0.1, **kw) for k, kw in
-            (("default", {}), ("foreach", {"foreach": True}), ("fused", {"fused": True}))}  # fmt: skip
+    opts = {
+        "default": th.optim.AdamW(copies, lr=1e-4, weight_decay=0.1),
+        "foreach": th.optim.AdamW(copies, lr=1e-4, weight_decay=0.1, foreach=True),
+        "fused": th.optim.AdamW(copies, lr=1e-4, weight_decay=0.1, fused=True),
+    }
     target_copies = [t.detach().clone() for t in targets]
 
     def lerp() -> None:
@@ -95,7 +86,7 @@ def step_parts(model: CQN, rounds: int) -> dict[str, float]:
     calls: dict[str, tuple[Callable[[], Any], int]] = {f"adamw_{k}": (o.step, 20) for k, o in opts.items()}
     calls["polyak_sb3"] = (lambda: polyak_update(copies, target_copies, 0.02), 20)
     calls["polyak_foreach_lerp"] = (lerp, 20)
-    return timed(calls, rounds)
+    return interleaved(calls, rounds, th.device("cpu"))["median_ms"]
 
 
 def markdown(results: dict[str, Any]) -> str:
@@ -145,7 +136,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for v, loss in losses.items():
         if abs(loss - losses["eager"]) > 1e-4 * max(abs(losses["eager"]), 1e-8):
             raise AssertionError(f"{v}: loss {loss} differs from eager {losses['eager']}")
-    update_ms = timed({v: (lambda m=m: m.train(1, args.batch), args.updates) for v, m in models.items()}, args.rounds)
+    calls: dict[str, tuple[Callable[[], Any], int]] = {
+        v: (partial(m.train, 1, args.batch), args.updates) for v, m in models.items()
+    }
+    update_ms = interleaved(calls, args.rounds, th.device("cpu"))["median_ms"]
     results = {
         "meta": run_meta(args),
         "hardware": hardware_info(),
