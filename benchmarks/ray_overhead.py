@@ -206,8 +206,8 @@ def markdown(results: dict[str, Any]) -> str:
         "Ray instance with `RAY_worker_niceness=0` (a value the user set is kept), each Ray worker lowers its "
         "niceness to 0 where it may, `run.json` records the niceness a run ran at (`worker.niceness`), and the "
         "driver warns when a cluster's node keeps it above 0 (start those nodes with "
-        "`RAY_worker_niceness=0 ray start ...`). What is left of the difference is Ray's start-up (a few seconds "
-        "per command) and noise.",
+        "`RAY_worker_niceness=0 ray start ...`). What is left of the difference is Ray's start-up and its own "
+        "processes, and noise.",
         "",
     ]
     return "\n".join(lines)

@@ -99,7 +99,7 @@ class CQNCritic(nn.Module):
                 stream.apply(orthogonal_init)
                 stream.trunks.reset_biases()  # orthogonal_init zeroed them: a zero bias starts scale-invariant
         # Zero heads: every bin starts with the same value, so acting starts uniformly random. (No orthogonal init
-        # first: the QR of a 512 x (dims x bins x atoms) head takes 19 s at 6 dims x 41 bins, for nothing.)
+        # first: the QR of a wide head, dims x bins x atoms columns, would cost seconds for nothing.)
         for head in (self.advantage, self.value):
             if head is not None:
                 nn.init.zeros_(head.weight)
