@@ -592,18 +592,22 @@ def test_every_task_has_a_valid_config_entry(algo):
     act_space = spaces.Box(-1, 1, (8,), np.float32)
     for env_id in [*c2f_envs.list_tasks(), TASK]:  # every suite
         assert env_id in table, f"zoo_configs/{algo}.yml lacks {env_id}"
-        kwargs = algos.model_kwargs(algo, table[env_id], act_space, obs_space, budget=1000)
-        assert kwargs["buffer_size"] <= 1001
+        kwargs = algos.model_kwargs(algo, table[env_id], act_space, obs_space)
+        # The class's constructor takes every key (no env and no networks: as SB3's load builds a model).
+        model = algos.construct(algo, table[env_id].get("policy", "MlpPolicy"), None, kwargs, 1000, setup=False)
+        assert model.buffer_size <= 1001
         if not algos.ALGOS[algo].takes_demos:
-            assert issubclass(kwargs["replay_buffer_class"], DemoReplayBuffer)
-            assert "demo_fraction" not in kwargs["replay_buffer_kwargs"]  # the buffer's default 0.5: 50/50
+            assert issubclass(model.replay_buffer_class, DemoReplayBuffer)
+            assert model.replay_buffer_kwargs["gamma"] == model.gamma  # the n-step discount is the model's
+            assert "demo_fraction" not in model.replay_buffer_kwargs  # the buffer's default 0.5: 50/50
 
 
 def test_a_baseline_config_with_cqns_demo_batch_size_is_told_to_set_demo_fraction():
     space = spaces.Box(-1, 1, (4,), np.float32)
-    with pytest.raises(ValueError, match=r"\['demo_batch_size'\] are not arguments of SAC.*set demo_fraction"):
-        algos.model_kwargs("sac", {"batch_size": 8, "demo_batch_size": 4}, space, space, budget=100)
-    kwargs = algos.model_kwargs("sac", {"batch_size": 8, "demo_fraction": 0.25}, space, space, budget=100)
+    kwargs = algos.model_kwargs("sac", {"batch_size": 8, "demo_batch_size": 4}, space, space)
+    with pytest.raises(ValueError, match=r"sac.yml: 'demo_batch_size' is not an argument of SAC.*set demo_fraction"):
+        algos.construct("sac", "MlpPolicy", None, kwargs, 100, setup=False)
+    kwargs = algos.model_kwargs("sac", {"batch_size": 8, "demo_fraction": 0.25}, space, space)
     assert kwargs["replay_buffer_kwargs"]["demo_fraction"] == 0.25
 
 
@@ -692,9 +696,7 @@ def test_demo_action_scaling_key_wraps_env_and_scales_demos(tmp_path):
     env = factory()
     assert env.action_space == spaces.Box(-1.0, 1.0, (2,), np.float32)
     assert all(np.abs(ep["actions"]).max() <= 1.0 for ep in scaled)
-    assert "demo_action_scaling" not in algos.model_kwargs(
-        "cqn", hyperparams, env.action_space, env.observation_space, 10
-    )
+    assert "demo_action_scaling" not in algos.model_kwargs("cqn", hyperparams, env.action_space, env.observation_space)
     # The zoo wrapper honours the same key through an env_wrapper entry.
     path, zoo_demos = scaled_config(conf, TASK, demos, tmp_path / "zoo")
     entry = yaml.safe_load(path.read_text())[TASK]

@@ -11,23 +11,26 @@ import torch as th
 import yaml
 
 from sb3_c2f import ARSQ, CQN
-from sb3_c2f.benchmark.algos import init_params
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.mark.parametrize("algo", [CQN, ARSQ])
 def test_zoo_configs_are_valid_yaml_with_known_keys(algo):
-    params = set(init_params(algo))  # follows **kwargs into the shared base class
     zoo_keys = {"n_timesteps", "policy", "n_envs", "normalize", "frame_stack", "env_wrapper", "callback", "env_kwargs"}
     zoo_keys.add("demo_action_scaling")  # this project's key: the runner and sb3_c2f.zoo wrap the env
     config = yaml.safe_load((ROOT / "zoo_configs" / f"{algo.__name__.lower()}.yml").read_text())
     for env_id, hyperparams in config.items():
-        unknown = set(hyperparams) - params - zoo_keys
-        assert not unknown, f"{env_id}: {unknown} are neither {algo.__name__} arguments nor zoo keys"
+        kwargs = {k: v for k, v in hyperparams.items() if k not in zoo_keys}
         if "policy_kwargs" in hyperparams:
             # The zoo evaluates this string with torch as th and torch.nn as nn in scope.
-            assert isinstance(eval(hyperparams["policy_kwargs"], {"th": th, "nn": th.nn}), dict)
+            kwargs["policy_kwargs"] = eval(hyperparams["policy_kwargs"], {"th": th, "nn": th.nn})
+            assert isinstance(kwargs["policy_kwargs"], dict)
+        # Every other key is an argument: the constructor takes it (no env, no networks, as SB3's load does).
+        model = algo(hyperparams.get("policy", "MlpPolicy"), None, _init_setup_model=False, **kwargs)
+        assert {k: getattr(model, k) for k in ("gamma", "batch_size") if k in kwargs} == {
+            k: kwargs[k] for k in ("gamma", "batch_size") if k in kwargs
+        }, env_id
 
 
 def test_zoo_train_writes_zoo_log_layout(tmp_path):
@@ -68,7 +71,7 @@ def test_d4rl_configs_build_each_method_with_the_authors_settings(dataset):
         found = read_entry(ROOT / "zoo_configs" / "d4rl" / dataset / f"{name}.yml", env_id)
         assert found is not None and not found[1], f"{dataset}/{name}.yml has no {env_id} entry"
         entry = found[0]
-        kwargs = algos.model_kwargs(name, entry, env.action_space, env.observation_space, budget=1000)
+        kwargs = algos.model_kwargs(name, entry, env.action_space, env.observation_space)
         # Narrow layers of the same depth: the orthogonal init of a 512 x (dims x 41 x 51) head takes seconds.
         depth = len(kwargs["policy_kwargs"]["net_arch"])
         kwargs["policy_kwargs"] = {**kwargs["policy_kwargs"], "net_arch": [16] * depth}

@@ -61,6 +61,7 @@ class BC(TD3):
     :param offline_updates: updates of :meth:`pretrain` when called without a count; the benchmark runner
         runs them before the first env step (an algorithm that learns offline declares this attribute)
     :param policy_kwargs: e.g. ``{"net_arch": [512, 512]}`` (the default: the width of CQN's critic)
+    :param _init_setup_model: build the networks (and add ``demonstrations``) at construction
     :param kwargs: SB3's TD3 arguments (``seed``, ``device``, ``tensorboard_log``, ``verbose``, ...)
     """
 
@@ -75,6 +76,7 @@ class BC(TD3):
         policy_kwargs: dict[str, Any] | None = None,
         buffer_size: int = 1,
         bc_data: str = "all",
+        _init_setup_model: bool = True,
         **kwargs: Any,
     ) -> None:
         import_env_suite(env)
@@ -87,6 +89,7 @@ class BC(TD3):
             buffer_size=buffer_size,
             learning_starts=0,
             policy_kwargs={"net_arch": [512, 512], **(policy_kwargs or {})},
+            _init_setup_model=False,
             **kwargs,
         )
         self.offline_updates = offline_updates
@@ -94,8 +97,17 @@ class BC(TD3):
         self._demo_obs: Any = None
         self._demo_actions: np.ndarray | None = None
         self.n_bc_updates = 0
-        if demonstrations is not None:
-            self.add_demonstrations(resolve_demonstrations(demonstrations))
+        # Added once the policy exists (its action scaling): in _setup_model, as the C2F algorithms do.
+        self.demonstrations = None if demonstrations is None else resolve_demonstrations(demonstrations)
+        if _init_setup_model:
+            self._setup_model()
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        pending: list[Episode] | None = getattr(self, "demonstrations", None)
+        if pending is not None:
+            self.add_demonstrations(pending)
+            self.demonstrations = None  # the episodes live in the BC data; keep the source out of saved models
 
     def add_demonstrations(self, episodes: Sequence[Episode]) -> int:
         """Add the episodes' transitions to the BC data (observations checked against the space, actions

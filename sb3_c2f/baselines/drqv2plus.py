@@ -159,7 +159,7 @@ class DrQV2Plus(TD3):
             policy_kwargs={"net_arch": [1024, 1024], **(policy_kwargs or {})},
             **kwargs,
         )
-        if self.action_noise is None and exploration_std > 0:
+        if self.action_noise is None and exploration_std > 0 and getattr(self, "action_space", None) is not None:
             dim = get_action_dim(self.action_space)
             self.action_noise = NormalActionNoise(np.zeros(dim), exploration_std * np.ones(dim))
 

@@ -30,7 +30,7 @@ arguments of the algorithm:
 from __future__ import annotations
 
 import importlib
-import inspect
+import re
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -141,21 +141,6 @@ def write_configs(
         entries = {task: {**load_hyperparams(algo, task, source_dir), **overrides} for task in tasks}
         (conf_dir / f"{algo}.yml").write_text(yaml.safe_dump(entries, sort_keys=False))
     return conf_dir
-
-
-def init_params(cls: type) -> dict[str, inspect.Parameter]:
-    """Constructor parameters of ``cls``, following ``**kwargs`` up the class hierarchy (first default wins)."""
-    params: dict[str, inspect.Parameter] = {}
-    for klass in cls.__mro__:
-        if "__init__" not in vars(klass):
-            continue
-        found = inspect.signature(vars(klass)["__init__"]).parameters
-        for name, param in found.items():
-            if param.kind not in (param.VAR_KEYWORD, param.VAR_POSITIONAL) and name != "self":
-                params.setdefault(name, param)
-        if not any(p.kind == p.VAR_KEYWORD for p in found.values()):
-            break
-    return params
 
 
 def _eval_policy_kwargs(text: str) -> dict[str, Any]:
@@ -270,14 +255,12 @@ def prepare(
 
 
 def model_kwargs(
-    algo: str, hyperparams: dict[str, Any], action_space: spaces.Box, observation_space: spaces.Space, budget: int
+    algo: str, hyperparams: dict[str, Any], action_space: spaces.Box, observation_space: spaces.Space
 ) -> dict[str, Any]:
-    """Constructor arguments of ``algo`` from a config entry (zoo keys translated, demo buffer set up).
-
-    :param budget: env steps of the run: the online store never needs more rows than that plus the demos
+    """Constructor arguments of ``algo`` from a config entry: zoo keys translated (``policy_kwargs``
+    strings, schedules, action noise) and, for the baselines, the demo buffer set up. Which keys the
+    class takes is its constructor's to say (:func:`construct`), as in rl-zoo3.
     """
-    cls = ALGOS[algo].load()
-    params = init_params(cls)
     kwargs = {k: v for k, v in hyperparams.items() if k not in _ZOO_KEYS}
     if isinstance(kwargs.get("policy_kwargs"), str):
         kwargs["policy_kwargs"] = _eval_policy_kwargs(kwargs["policy_kwargs"])
@@ -295,20 +278,49 @@ def model_kwargs(
         kwargs["action_noise"] = noise_cls(mean=np.zeros(dim), sigma=sigma)
     if not ALGOS[algo].takes_demos:
         buffer_kwargs = {k: kwargs.pop(k) for k in _BUFFER_KEYS if k in kwargs}
-        buffer_kwargs["gamma"] = kwargs.get("gamma", params["gamma"].default)
         kwargs["replay_buffer_class"] = (
             DemoDictReplayBuffer if isinstance(observation_space, spaces.Dict) else DemoReplayBuffer
         )
         kwargs["replay_buffer_kwargs"] = {**buffer_kwargs, **(kwargs.get("replay_buffer_kwargs") or {})}
-    unknown = sorted(set(kwargs) - set(params))
-    if unknown:
-        hint = ""
-        if "demo_batch_size" in unknown and not ALGOS[algo].takes_demos:
-            hint = "; the baselines' batches hold round(batch_size * demo_fraction) demo rows: set demo_fraction"
-        raise ValueError(f"zoo_configs/{algo}.yml: {unknown} are not arguments of {cls.__name__} (nor zoo keys){hint}")
-    # Memory: rows for the whole run are enough (FIFO never overwrites within the budget).
-    kwargs["buffer_size"] = min(int(kwargs.get("buffer_size", params["buffer_size"].default)), budget + 1)
     return kwargs
+
+
+_UNEXPECTED = re.compile(r"unexpected keyword argument '(\w+)'")
+
+
+def construct(algo: str, policy: Any, env: Any, kwargs: dict[str, Any], budget: int, setup: bool = True) -> Any:
+    """``algo``'s model from :func:`model_kwargs`' arguments, its networks and buffer built when ``setup``.
+
+    The class's own constructor checks the keys (an unknown one is named, with the config it came from).
+    The model is first made without its networks (``_init_setup_model=False``, as SB3's ``load`` does), so
+    that the buffer is sized and discounted from the model's own settings, whichever class declares them:
+
+    - ``buffer_size`` at most ``budget + 1`` rows: FIFO never overwrites within the run, and no memory
+      is reserved beyond it;
+    - a baseline's demo buffer discounts its n-step returns with the model's ``gamma``.
+
+    :param budget: env steps of the run plus the demo rows
+    """
+    info = ALGOS[algo]
+    cls = info.load()
+    try:
+        model = cls(policy, env, _init_setup_model=False, **kwargs)
+    except TypeError as err:
+        found = _UNEXPECTED.search(str(err))
+        if found is None:
+            raise
+        hint = ""
+        if found[1] == "demo_batch_size" and not info.takes_demos:
+            hint = "; the baselines' batches hold round(batch_size * demo_fraction) demo rows: set demo_fraction"
+        raise ValueError(
+            f"zoo_configs/{algo}.yml: {found[1]!r} is not an argument of {cls.__name__} (nor a zoo key){hint}"
+        ) from None
+    model.buffer_size = min(int(model.buffer_size), budget + 1)
+    if not info.takes_demos:
+        model.replay_buffer_kwargs.setdefault("gamma", model.gamma)
+    if setup:
+        model._setup_model()
+    return model
 
 
 def demo_rows(demos: Sequence[Episode]) -> int:
@@ -369,17 +381,18 @@ def build_model(
         each algorithm's default (successes for the RL methods, every episode for ``bc``)
     """
     info = ALGOS[algo]
-    cls = info.load()
-    kwargs = model_kwargs(algo, hyperparams, env.action_space, env.observation_space, budget + demo_rows(demos))
+    kwargs = model_kwargs(algo, hyperparams, env.action_space, env.observation_space)
+    kwargs.update(seed=seed, device=device, verbose=0)
     policy = hyperparams.get("policy", "MlpPolicy")
+    budget += demo_rows(demos)
     if info.takes_demos:
         if bc_data is not None:
             kwargs["bc_data"] = bc_data
-        model = cls(policy, env, demonstrations=demos, seed=seed, device=device, verbose=0, **kwargs)
+        model = construct(algo, policy, env, {**kwargs, "demonstrations": demos}, budget)
     else:
         # An env that stacks frames: the buffer keeps one frame a row and rebuilds the stacks (as CQN's does).
         kwargs["replay_buffer_kwargs"] = {"frame_stack": frame_stack_of(env), **kwargs["replay_buffer_kwargs"]}
-        model = cls(policy, env, seed=seed, device=device, verbose=0, **kwargs)
+        model = construct(algo, policy, env, kwargs, budget)
         n = fill_demo_store(model, demos, bc_data or "successes")
         if n != len(demos) and bc_data != "all":
             warnings.warn(f"Only {n} of {len(demos)} demos are successful episodes; the others are online data only")
