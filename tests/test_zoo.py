@@ -80,4 +80,10 @@ def test_d4rl_configs_build_each_method_with_the_authors_settings(dataset):
         assert model.bc_coef == entry["bc_coef"] and model.bc_loss == entry["bc_loss"]
         levels_bins.add((model.policy.levels, model.policy.bins))
     assert levels_bins == {(2, 7) if dataset.startswith("hopper") else (1, 41)}  # one action grid for both methods
+    # The BC-alone row: every episode is BC data, the width of ARSQ's network.
+    found = read_entry(ROOT / "zoo_configs" / "d4rl" / dataset / "bc.yml", env_id)
+    assert found is not None and not found[1], f"{dataset}/bc.yml has no {env_id} entry"
+    kwargs = algos.model_kwargs("bc", found[0], env.action_space, env.observation_space)
+    bc = algos.construct("bc", found[0]["policy"], env, kwargs, 1000, setup=False)
+    assert bc.bc_data == "all" and bc.policy_kwargs["net_arch"] == [512, 512, 512]
     env.close()

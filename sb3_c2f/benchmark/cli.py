@@ -111,11 +111,20 @@ def _fail(message: str) -> SystemExit:
     return SystemExit(f"sb3-c2f-benchmark: error: {message}")
 
 
-def check_tasks(tasks: Sequence[str]) -> None:
+def check_tasks(tasks: Sequence[str], dataset: str | None = None) -> None:
+    """Refuse tasks without scripted demos, unless they are Gymnasium locomotion tasks given a Minari dataset
+    (``--dataset minari:<id>``: the D4RL-style datasets of :func:`c2f_envs.make_dataset`)."""
     import c2f_envs
+    from c2f_envs.datasets.locomotion import LOCOMOTION_TASKS
     from c2f_envs.registration import planner_entry_point, toy_tasks_with_demos
 
-    unknown = [t for t in tasks if planner_entry_point(t) is None]
+    locomotion = [t for t in tasks if t in LOCOMOTION_TASKS]
+    if locomotion and not (dataset or "").startswith("minari:"):
+        raise _fail(
+            f"{locomotion[0]} has no scripted demos: give it a dataset, e.g. --dataset "
+            f"minari:c2f/{locomotion[0].split('-')[0].lower()}/medium-v0 (c2f_envs.make_dataset)"
+        )
+    unknown = [t for t in tasks if planner_entry_point(t) is None and t not in LOCOMOTION_TASKS]
     if unknown:
         raise _fail(
             f"unknown task(s) {unknown}: the benchmark needs tasks with scripted demos, i.e. "
@@ -192,8 +201,12 @@ def dataset_file(out: Path, env_id: str, source: str, n: int) -> Path:
     return path
 
 
-def check_dataset(source: str, tasks: Sequence[str]) -> None:
-    """Refuse a ``--dataset`` that is neither a quality nor ``minari:<id>``, or a Minari dataset of another task."""
+def check_dataset(source: str, tasks: Sequence[str]) -> tuple[float, float] | None:
+    """Refuse a ``--dataset`` that is neither a quality nor ``minari:<id>``, or a Minari dataset of another task.
+
+    :return: the dataset's score references (``ref_min_score``, ``ref_max_score`` in its metadata) when it has
+        them and its task has no success signal (a locomotion task): its runs are then scored by return
+    """
     from c2f_envs.datasets import QUALITIES
     from sb3_c2f.common.demos import parse_select, split_source
 
@@ -206,17 +219,26 @@ def check_dataset(source: str, tasks: Sequence[str]) -> None:
     if not base.startswith("minari:"):
         if base not in QUALITIES:
             raise _fail(f"--dataset {source}: give a quality ({', '.join(QUALITIES)}) or minari:<dataset id>")
-        return
+        return None
     if len(tasks) != 1:
         raise _fail(f"--dataset {source} holds one task's data: run it with one task, or give a quality")
     try:
         import minari
 
-        env_spec = minari.load_dataset(base[len("minari:") :]).env_spec
+        dataset = minari.load_dataset(base[len("minari:") :])
     except (ImportError, FileNotFoundError, ValueError) as exc:
         raise _fail(f"--dataset {source}: {exc}") from exc
+    env_spec = dataset.env_spec
     if env_spec is not None and env_spec.id != tasks[0]:
         raise _fail(f"--dataset {source} was recorded on {env_spec.id}, not on {tasks[0]}")
+    from c2f_envs.datasets.locomotion import LOCOMOTION_TASKS
+
+    if tasks[0] not in LOCOMOTION_TASKS:
+        return None
+    metadata = dataset.storage.metadata
+    if "ref_min_score" not in metadata or "ref_max_score" not in metadata:
+        raise _fail(f"--dataset {source} has no ref_min_score/ref_max_score: make it with c2f_envs.make_dataset")
+    return float(metadata["ref_min_score"]), float(metadata["ref_max_score"])
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -242,9 +264,8 @@ def build_specs(args: argparse.Namespace) -> list[Any]:
     if args.pretrain < 0:
         raise _fail("--pretrain must be >= 0")
     check_extras(args.backend)
-    check_tasks(args.tasks)
-    if args.dataset is not None:
-        check_dataset(args.dataset, args.tasks)
+    check_tasks(args.tasks, args.dataset)
+    score_refs = None if args.dataset is None else check_dataset(args.dataset, args.tasks)
     try:
         check_algos(args.algos)
     except (ValueError, ImportError) as exc:
@@ -294,6 +315,7 @@ def build_specs(args: argparse.Namespace) -> list[Any]:
             tuple(args.cameras or ()),
             int(view.get("image_size", 0)) if view else 0,
             args.frame_stack,
+            score_refs,
         )  # fmt: skip
         for task in args.tasks
         for algo in args.algos
@@ -348,7 +370,11 @@ def run_grid(specs: list[Any], args: argparse.Namespace, out: Path) -> int:
 
         def on_done(spec: Any, result: dict[str, Any]) -> None:
             if result.get("status") == "finished":
-                note = f"final success {100 * result['final_success']:.0f}%, {result['elapsed_seconds'] / 60:.1f} min"
+                if "final_score" in result:
+                    final = f"final normalised score {result['final_score']:.1f}"
+                else:
+                    final = f"final success {100 * result['final_success']:.0f}%"
+                note = f"{final}, {result['elapsed_seconds'] / 60:.1f} min"
                 progress.set_status(spec, "finished", note)
             else:
                 failed.append(f"{spec.name}: {result.get('error')} (see {spec.run_dir / 'error.txt'})")

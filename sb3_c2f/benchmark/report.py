@@ -2,12 +2,16 @@
 
 Statistics:
 
-- per task and algorithm, over seeds: the final success rate (last evaluation, at the budget) with
+- per task and algorithm, over seeds: the final score (last evaluation, at the budget) with
   a Student-t 95% confidence interval of the mean; the first evaluation step at which the mean
   success over seeds reaches 80%; wall-clock per run and per 1,000 env steps;
 - across tasks, per algorithm: the interquartile mean (IQM) and the mean of the final success
   rates over all runs and tasks, with 95% stratified-bootstrap confidence intervals (rliable;
   Agarwal et al., "Deep RL at the Edge of the Statistical Precipice", NeurIPS 2021).
+
+The score is the success rate, or for a task scored by return (a locomotion dataset's run, whose ``run.json``
+has ``score_refs``) D4RL's normalised score (Fu et al. 2020; shown as 100 x, 100 = the expert reference). One
+report holds runs of one kind.
 
 Only finished runs enter the statistics; ``results.csv`` also lists the evaluations of runs in progress.
 """
@@ -30,6 +34,8 @@ from sb3_c2f.benchmark.runner import RunSpec, read_json, write_bytes
 from sb3_c2f.common.utils import atomic_write
 
 SUCCESS_THRESHOLD = 0.8
+#: The two metrics a report may show.
+SUCCESS, NORMALISED = "success", "normalised score"
 
 
 @dataclass
@@ -52,10 +58,26 @@ class RunData:
     run_dir: Path
     #: The observation mode: ``"state"``, or the pixel mode with its cameras, image size and frame stack.
     observations: str = "state"
+    #: ``(ref_min_score, ref_max_score)`` of a run scored by return (see :func:`score`), else ``None``.
+    score_refs: tuple[float, float] | None = None
 
     @property
-    def final_success(self) -> float:
-        return float(self.success[-1])
+    def metric(self) -> str:
+        return SUCCESS if self.score_refs is None else NORMALISED
+
+    @property
+    def score(self) -> np.ndarray:
+        """What the statistics use, per evaluation point: the success rate, or the normalised score of the
+        mean return as a fraction (1.0: the expert reference)."""
+        if self.score_refs is None:
+            return self.success
+        from c2f_envs.datasets.locomotion import normalized_score
+
+        return normalized_score(self.return_mean, *self.score_refs) / 100.0
+
+    @property
+    def final_score(self) -> float:
+        return float(self.score[-1])
 
 
 def _read_run(run_dir: Path) -> RunData | None:
@@ -83,6 +105,7 @@ def _read_run(run_dir: Path) -> RunData | None:
         eval_episodes=int(ev["successes"].shape[1]),
         run_dir=run_dir,
         observations=describe_observations(settings.get("env") or {}),
+        score_refs=None if settings.get("score_refs") is None else tuple(settings["score_refs"]),
     )
 
 
@@ -219,7 +242,7 @@ def _complete(runs: list[RunData], tasks: list[str]) -> tuple[list[int], dict[tu
 
 
 def score_matrices(runs: list[RunData]) -> tuple[dict[str, np.ndarray], dict[str, list[str]]]:
-    """Per algorithm, the ``(seeds, tasks)`` matrix of final success rates of its finished runs.
+    """Per algorithm, the ``(seeds, tasks)`` matrix of final scores of its finished runs.
 
     Only seeds finished on every task of the algorithm count, as rliable's stratified bootstrap needs
     the same runs on each task.
@@ -230,13 +253,13 @@ def score_matrices(runs: list[RunData]) -> tuple[dict[str, np.ndarray], dict[str
         tasks = sorted({r.task for r in mine})
         seeds, by = _complete(mine, tasks)
         if seeds:
-            matrices[algo] = np.array([[by[(t, s)].final_success for t in tasks] for s in seeds])
+            matrices[algo] = np.array([[by[(t, s)].final_score for t in tasks] for s in seeds])
             task_lists[algo] = tasks
     return matrices, task_lists
 
 
 def curve_arrays(runs: list[RunData]) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-    """Per algorithm, ``(seeds, tasks, points)`` success rates on the evaluation points common to its runs."""
+    """Per algorithm, ``(seeds, tasks, points)`` scores on the evaluation points common to its runs."""
     curves, grids = {}, {}
     for algo in sorted({r.algo for r in runs}):
         mine = [r for r in runs if r.algo == algo]
@@ -256,11 +279,11 @@ def curve_arrays(runs: list[RunData]) -> tuple[dict[str, np.ndarray], dict[str, 
 
 
 def _at(run: RunData, grid: np.ndarray) -> np.ndarray:
-    return run.success[np.searchsorted(run.timesteps, grid)]
+    return run.score[np.searchsorted(run.timesteps, grid)]
 
 
 def steps_to_threshold(runs: list[RunData], threshold: float = SUCCESS_THRESHOLD) -> int | None:
-    """First evaluation step at which the mean success over ``runs`` reaches ``threshold``."""
+    """First evaluation step at which the mean score over ``runs`` reaches ``threshold``."""
     grid = runs[0].timesteps
     for r in runs[1:]:
         grid = np.intersect1d(grid, r.timesteps)
@@ -285,7 +308,7 @@ def write_csv(runs: list[RunData], path: Path) -> None:
     writer.writerow(
         [
             "task", "algo", "seed", "timesteps", "success_rate", "return_mean", "return_std", "ep_length_mean",
-            "eval_episodes", "train_seconds", "elapsed_seconds", "finished", "run_dir",
+            "eval_episodes", "train_seconds", "elapsed_seconds", "finished", "run_dir", "normalised_score",
         ]
     )  # fmt: skip
     for r in runs:
@@ -295,19 +318,36 @@ def write_csv(runs: list[RunData], path: Path) -> None:
                     r.task, r.algo, r.seed, int(t), f"{r.success[i]:.4f}", f"{r.return_mean[i]:.4f}",
                     f"{r.return_std[i]:.4f}", f"{r.length_mean[i]:.1f}", r.eval_episodes,
                     f"{r.train_seconds[i]:.1f}", f"{r.elapsed_seconds[i]:.1f}", r.finished, str(r.run_dir),
+                    "" if r.score_refs is None else f"{100 * r.score[i]:.2f}",
                 ]
             )  # fmt: skip
     _write_text(path, buf.getvalue())
 
 
-def _pct(x: float) -> str:
-    return "n/a" if math.isnan(x) else f"{100 * x:.0f}%"
+def metric_of(runs: Sequence[RunData]) -> str:
+    """The one metric of ``runs`` (:data:`SUCCESS` or :data:`NORMALISED`); a mix is refused."""
+    metrics = {r.metric for r in runs}
+    if len(metrics) > 1:
+        raise ValueError(
+            "A report mixes runs scored by success and runs scored by return (normalised score): "
+            "give them separate --out folders"
+        )
+    return metrics.pop() if metrics else SUCCESS
 
 
-def _ci(point: float, low: float, high: float) -> str:
+def _pct(x: float, metric: str = SUCCESS) -> str:
+    """A score as shown: a success rate in percent, a normalised score as D4RL's 100 x."""
+    if math.isnan(x):
+        return "n/a"
+    return f"{100 * x:.0f}%" if metric == SUCCESS else f"{100 * x:.1f}"
+
+
+def _ci(point: float, low: float, high: float, metric: str = SUCCESS) -> str:
     if math.isnan(low):
-        return _pct(point)
-    return f"{_pct(point)} [{_pct(max(low, 0.0))}, {_pct(min(high, 1.0))}]"
+        return _pct(point, metric)
+    if metric == SUCCESS:  # a rate's interval stays in [0, 1]
+        low, high = max(low, 0.0), min(high, 1.0)
+    return f"{_pct(point, metric)} [{_pct(low, metric)}, {_pct(high, metric)}]"
 
 
 def per_task_rows(runs: list[RunData]) -> list[dict[str, Any]]:
@@ -319,7 +359,7 @@ def per_task_rows(runs: list[RunData]) -> list[dict[str, Any]]:
             if not done:
                 rows.append({"task": task, "algo": algo, "seeds": f"0/{len(total)}"})
                 continue
-            mean, low, high = mean_ci([r.final_success for r in done])
+            mean, low, high = mean_ci([r.final_score for r in done])
             train = np.array([r.train_seconds[-1] for r in done])
             elapsed = np.array([r.elapsed_seconds[-1] for r in done])
             steps = np.array([r.timesteps[-1] for r in done], dtype=np.float64)
@@ -342,19 +382,25 @@ def markdown(runs: list[RunData], reps: int = 2000, title: str = "Head-to-head b
     lines = [f"# {title}", ""]
     if not runs:
         return "\n".join([*lines, "No evaluations yet."]) + "\n"
+    metric = metric_of(runs)
     budget = sorted({r.steps for r in runs})
     episodes = sorted({r.eval_episodes for r in runs})
+    measure = "success rate" if metric == SUCCESS else (
+        "D4RL's normalised score, 100 x (return - random) / (expert - random) with the dataset's references, of the "
+        "mean return"
+    )  # fmt: skip
+    threshold = "80%" if metric == SUCCESS else "80"
     lines += [
         f"Observations: {'; '.join(sorted({r.observations for r in runs}))}. "
-        f"Env-step budget {', '.join(f'{b:,}' for b in budget)}; success rate of the deterministic policy over "
+        f"Env-step budget {', '.join(f'{b:,}' for b in budget)}; {measure} of the deterministic policy over "
         f"{', '.join(map(str, episodes))} held-out episodes (reset seeds {EVAL_SEED_OFFSET:,} + i) per evaluation. "
         "CI: Student-t 95% interval of the mean over seeds. Wall-clock includes evaluations and checkpoints; "
         "'train' excludes them.",
         "",
         "## Per task",
         "",
-        "| task | algo | seeds done | final success [95% CI] | steps to 80% | min per run | train s / 1k steps "
-        "| total s / 1k steps |",
+        f"| task | algo | seeds done | final {metric} [95% CI] | steps to {threshold} | min per run "
+        "| train s / 1k steps | total s / 1k steps |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for row in per_task_rows(runs):
@@ -362,8 +408,9 @@ def markdown(runs: list[RunData], reps: int = 2000, title: str = "Head-to-head b
             lines.append(f"| {row['task']} | {row['algo']} | {row['seeds']} | running | | | | |")
             continue
         to80 = "not reached" if row["to80"] is None else f"{row['to80']:,}"
+        mean, low, high = row["final"]
         lines.append(
-            f"| {row['task']} | {row['algo']} | {row['seeds']} | {_ci(*row['final'])} | {to80} | "
+            f"| {row['task']} | {row['algo']} | {row['seeds']} | {_ci(mean, low, high, metric)} | {to80} | "
             f"{row['run_min']:.1f} | {row['train_per_1k']:.1f} | {row['all_per_1k']:.1f} |"
         )
     matrices, task_lists = score_matrices(runs)
@@ -373,14 +420,14 @@ def markdown(runs: list[RunData], reps: int = 2000, title: str = "Head-to-head b
             "",
             "## Across tasks",
             "",
-            f"Final success over runs x tasks; 95% stratified-bootstrap CIs ({reps:,} resamples, rliable).",
+            f"Final {metric} over runs x tasks; 95% stratified-bootstrap CIs ({reps:,} resamples, rliable).",
             "",
             "| algo | tasks | seeds | IQM [95% CI] | mean [95% CI] |",
             "|---|---|---|---|---|",
         ]
         for algo, s in stats.items():
             n_seeds, n_tasks = matrices[algo].shape
-            lines.append(f"| {algo} | {n_tasks} | {n_seeds} | {_ci(*s['iqm'])} | {_ci(*s['mean'])} |")
+            lines.append(f"| {algo} | {n_tasks} | {n_seeds} | {_ci(*s['iqm'], metric)} | {_ci(*s['mean'], metric)} |")
         if len({tuple(t) for t in task_lists.values()}) > 1:
             lines += ["", "The algorithms ran on different task sets: compare their aggregates with care."]
         improvement = probability_of_improvement(matrices, task_lists, reps=reps)
@@ -422,6 +469,7 @@ def curves_figure(runs: list[RunData]) -> Any:
     :return: a matplotlib ``Figure`` (no pyplot state; a notebook displays it with ``display(fig)``)
     """
     tasks = sorted({r.task for r in runs})
+    metric = metric_of(runs)
     colours = algo_colours(runs)
     fig, axes = _figure(len(tasks))
     for ax, task in zip(axes, tasks, strict=True):
@@ -440,10 +488,11 @@ def curves_figure(runs: list[RunData]) -> Any:
             style = "-" if finished else "--"
             ax.plot(grid, stats[:, 0], style, marker="o", markersize=3, color=colours[algo], label=label)
             if len(mine) > 1:
-                ax.fill_between(
-                    grid, np.clip(stats[:, 1], 0, 1), np.clip(stats[:, 2], 0, 1), alpha=0.2, color=colours[algo]
-                )
-        _style_success_axis(ax, task, "success rate")
+                low, high = stats[:, 1], stats[:, 2]
+                if metric == SUCCESS:
+                    low, high = np.clip(low, 0, 1), np.clip(high, 0, 1)
+                ax.fill_between(grid, low, high, alpha=0.2, color=colours[algo])
+        _style_axis(ax, task, "success rate" if metric == SUCCESS else "normalised score (1 = expert)", metric)
     return fig
 
 
@@ -468,16 +517,18 @@ def aggregate_figure(runs: list[RunData], reps: int = 500) -> Any | None:
         label = f"{algo} ({n_tasks} tasks x {n_seeds} seeds)"
         ax.plot(grids[algo], iqm, marker="o", markersize=3, color=colours[algo], label=label)
         ax.fill_between(grids[algo], interval[0], interval[1], alpha=0.2, color=colours[algo])
-    _style_success_axis(ax, "IQM success rate across tasks (finished runs)", "IQM success rate")
+    name = "success rate" if metric_of(runs) == SUCCESS else "normalised score"
+    _style_axis(ax, f"IQM {name} across tasks (finished runs)", f"IQM {name}", metric_of(runs))
     return fig
 
 
-def _style_success_axis(ax: Any, title: str, ylabel: str) -> None:
-    """Title, labels, the [0, 1] success range, grid and legend of one panel."""
+def _style_axis(ax: Any, title: str, ylabel: str, metric: str = SUCCESS) -> None:
+    """Title, labels, the [0, 1] range of a success rate, grid and legend of one panel."""
     ax.set_title(title, fontsize=10)
     ax.set_xlabel("env steps")
     ax.set_ylabel(ylabel)
-    ax.set_ylim(-0.02, 1.02)
+    if metric == SUCCESS:  # a normalised score may leave [0, 1] (below random, above the expert)
+        ax.set_ylim(-0.02, 1.02)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
 

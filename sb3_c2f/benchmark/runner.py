@@ -78,6 +78,8 @@ class RunSpec:
     :param cameras: the cameras of a pixel mode (empty: the task's default camera)
     :param image_size: the image size of a pixel mode (0: the config's ``env_kwargs``, else the task's default)
     :param frame_stack: observations stacked by the env (1: none)
+    :param score_refs: ``(ref_min_score, ref_max_score)`` of a task scored by return (a locomotion dataset's
+        references): the report's metric is then D4RL's normalised score instead of the success rate
     """
 
     task: str
@@ -98,6 +100,7 @@ class RunSpec:
     cameras: tuple[str, ...] = ()
     image_size: int = 0
     frame_stack: int = 1
+    score_refs: tuple[float, float] | None = None
 
     def env_overrides(self) -> dict[str, Any]:
         """The options of ``gym.make`` this grid sets for every algorithm (empty: the task's defaults)."""
@@ -138,7 +141,15 @@ class RunSpec:
             settings["bc_data"] = self.bc_data
         if self.env_overrides():  # only when set, as above
             settings["env"] = self.env_overrides()
+        if self.score_refs is not None:
+            settings["score_refs"] = list(self.score_refs)
         return settings
+
+    @property
+    def success_keywords(self) -> tuple[str, ...]:
+        """The ``info`` keys the training Monitor records: a task scored by return (Gymnasium's locomotion) has
+        no success signal."""
+        return () if self.score_refs is not None else ("is_success",)
 
 
 # --- small file helpers ------------------------------------------------------------------------
@@ -406,7 +417,8 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
 
         def monitored(rank: int) -> Callable[[], Any]:
             def make() -> Any:
-                monitor = Monitor(factory(), _monitor_path(run_dir, run.segment, rank), info_keywords=("is_success",))
+                path = _monitor_path(run_dir, run.segment, rank)
+                monitor = Monitor(factory(), path, info_keywords=spec.success_keywords)
                 run.monitors.append(monitor)
                 return monitor
 
@@ -463,6 +475,7 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
             "spec": asdict(spec),
             "timesteps": int(model.num_timesteps),
             "final_success": last.success_rate,
+            "final_return": float(last.returns.mean()),
             "train_seconds": run.clock.train_seconds,
             "eval_seconds": run.clock.eval_seconds,
             "other_seconds": run.clock.other_seconds,
@@ -473,6 +486,10 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
             "resumed": run.resumed,
             **provenance,
         }
+        if spec.score_refs is not None:  # D4RL's normalised score (100: the expert reference)
+            from c2f_envs.datasets.locomotion import normalized_score
+
+            result["final_score"] = float(normalized_score(result["final_return"], *spec.score_refs))
         if n_offline:
             result["pretrain_updates"] = n_offline
             result["offline_success"] = run.history.points[0].success_rate

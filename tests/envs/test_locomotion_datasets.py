@@ -101,3 +101,79 @@ def test_bad_locomotion_arguments_name_the_fix(run, tmp_path):
         locomotion.train_reference("Ant-v5", 100, tmp_path, eval_every=100)
     with pytest.raises(ValueError, match="n_steps and reference are for the locomotion tasks"):
         make_dataset("C2F/FineReach-v0", "expert", 2, n_steps=10)
+
+
+def test_runner_scores_a_locomotion_grid_by_normalised_return(run, tmp_path, monkeypatch):
+    """Issue 24: the benchmark runner takes a Gymnasium locomotion task with its Minari dataset and the
+    per-dataset configs (zoo_configs/d4rl/<dataset>/), and scores its runs by D4RL's normalised score."""
+    import csv
+    from pathlib import Path
+
+    from sb3_c2f.benchmark import algos, cli
+    from sb3_c2f.benchmark.runner import read_json
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    ds = make_dataset(TASK, "medium", n_steps=80, reference=run.folder, dataset_id="c2f-test/hopper/m-v0")
+    source = Path(__file__).resolve().parents[2] / "zoo_configs" / "d4rl" / "hopper-medium"
+    tiny = {"policy_kwargs": "dict(net_arch=[16])", "batch_size": 8}
+    conf = algos.write_configs(
+        tmp_path / "conf", ["cqn"], [TASK], {**tiny, "demo_batch_size": 8, "learning_starts": 10}, source
+    )
+    algos.write_configs(conf, ["bc"], [TASK], {**tiny, "offline_updates": 5}, source)
+    out = tmp_path / "grid"
+    argv = ["--tasks", TASK, "--algos", "cqn", "bc", "--dataset", f"minari:{ds.dataset_id}", "--conf-dir", str(conf),
+            "--steps", "30", "--eval-every", "15", "--eval-episodes", "1", "--seeds", "0", "--out", str(out),
+            "--workers", "1", "--threads", "1", "--no-progress"]  # fmt: skip
+    assert cli.main(argv) == 0
+    refs = list(ds.references)
+    for algo in ("cqn", "bc"):
+        result = read_json(out / algo / "Hopper-v5_1" / "run.json")
+        assert result["status"] == "finished" and result["settings"]["score_refs"] == refs
+        expected = 100 * (result["final_return"] - refs[0]) / (refs[1] - refs[0])
+        assert result["final_score"] == pytest.approx(expected)
+        assert result["n_demo_episodes"] == len(ds.episodes)  # the whole dataset is BC data
+    text = (out / "results.md").read_text()
+    assert "final normalised score [95% CI]" in text and "final success" not in text
+    rows = list(csv.DictReader((out / "results.csv").open()))
+    last = [r for r in rows if r["algo"] == "cqn"][-1]
+    score = 100 * (float(last["return_mean"]) - refs[0]) / (refs[1] - refs[0])
+    assert float(last["normalised_score"]) == pytest.approx(score, abs=0.01)
+    # Without a dataset a locomotion task is refused, naming the fix.
+    with pytest.raises(SystemExit, match="Hopper-v5 has no scripted demos: give it a dataset, e.g. --dataset minari:"):
+        cli.main(["--tasks", TASK, "--algos", "bc", "--out", str(tmp_path / "none")])
+
+
+def test_paper_protocol_script_makes_the_dataset_runs_its_grid_and_summarises(run, tmp_path, monkeypatch):
+    """benchmarks/arsq_paper_protocol.py end to end at a tiny size: the dataset from the SAC run, the runner's
+    grid with the dataset's configs, the summary of normalised scores (issue 24)."""
+    import json
+
+    from conftest import load_benchmark_script
+
+    from sb3_c2f.benchmark import algos
+
+    script = load_benchmark_script("arsq_paper_protocol")
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    source = script.ROOT / "zoo_configs" / "d4rl" / "hopper-medium"
+    conf = tmp_path / "conf" / "hopper-medium"
+    tiny = {"policy_kwargs": "dict(net_arch=[16])", "batch_size": 8}
+    algos.write_configs(conf, ["cqn"], [TASK], {**tiny, "demo_batch_size": 8, "learning_starts": 10}, source)
+    algos.write_configs(conf, ["bc"], [TASK], {**tiny, "offline_updates": 5}, source)
+    argv = ["--datasets", "hopper-medium", "--bottom30", "", "--algos", "cqn", "bc", "--seeds", "0",
+            "--steps", "20", "--eval-every", "10", "--eval-episodes", "1", "--dataset-steps", "60",
+            "--runs", str(tmp_path / "runs"), "--references", str(run.folder.parent),
+            "--conf-root", str(conf.parent), "--results", str(tmp_path / "results"), "--workers", "1"]  # fmt: skip
+    assert script.main(argv) == 0
+    record = json.loads((tmp_path / "results" / "arsq_paper_protocol.json").read_text())
+    grid = record["grids"]["hopper-medium"]
+    assert grid["dataset"] == "minari:c2f/hopper/medium-v0" and grid["pairs"] == 1
+    refs = locomotion.dataset_references("c2f/hopper/medium-v0")
+    for row in grid["rows"]:
+        result = json.loads((tmp_path / "runs" / "hopper-medium" / row["algo"] / "Hopper-v5_1" / "run.json").read_text())
+        assert row["final"] == pytest.approx(result["final_score"])
+        assert row["final"] == pytest.approx(100 * (result["final_return"] - refs[0]) / (refs[1] - refs[0]))
+        assert grid["mean"][row["algo"]] == pytest.approx(row["final"])  # one seed: the mean is the run
+    text = (tmp_path / "results" / "arsq_paper_protocol.md").read_text()
+    assert "| hopper-medium | 1 |" in text and "500k" in text
+    with pytest.raises(SystemExit, match="not a dataset of the protocol"):
+        script.main(["--datasets", "hopper-easy", "--list"])

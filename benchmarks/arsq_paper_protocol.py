@@ -1,0 +1,227 @@
+"""ARSQ against CQN and BC under the ARSQ paper's D4RL protocol (issue 24), on D4RL-style datasets made locally.
+
+The protocol, as the paper runs it (Liu et al. 2025, Sec. 5.1 and appendix; the authors' ``d4rl`` configs):
+
+- Data: ``medium``, ``medium-replay`` and ``medium-expert`` of Gymnasium's ``Hopper-v5`` and ``HalfCheetah-v5``
+  (``--walker`` adds ``Walker2d-v5``), made by D4RL's recipe from one SB3 SAC run per task
+  (:mod:`c2f_envs.datasets.locomotion`; D4RL itself cannot be downloaded here). Every episode is BC data
+  (``--bc-data all``: the authors' ``demo_ratio: 100``), the rewards are Gymnasium's dense ones.
+- Methods: ``arsq``, ``cqn`` and ``bc`` with the per-dataset settings of ``zoo_configs/d4rl/<dataset>/`` (bins,
+  BC weights, temperature, Bellman weight 1.0, CQN with 1-step returns; BC trained offline only).
+- Online: the dataset in the demo store from the first step, then ``--steps`` env steps (the paper: 500k; it
+  reports convergence after 25k-50k), evaluated every ``--eval-every`` steps on ``--eval-episodes`` held-out
+  episodes; the score is D4RL's normalised score (100 = the SAC run's best checkpoint, 0 = random actions).
+- The bottom-30% study (the paper's Fig. 5): ``--bottom30 <dataset>`` adds a grid whose BC data are the dataset's
+  bottom 30% of episodes by return (``minari:<id>?select=bottom30``).
+
+Usage (from the repository root; every step resumes)::
+
+    python -m c2f_envs.datasets.locomotion --env Hopper-v5 --steps 300000      # once per task: the SAC run
+    python benchmarks/arsq_paper_protocol.py --list                            # the grids and their state
+    python benchmarks/arsq_paper_protocol.py                                   # datasets, grids, summary
+    python benchmarks/arsq_paper_protocol.py --summary-only
+
+Each dataset's grid is the benchmark runner's (``<runs>/<dataset>/``: run folders, ``results.md``, figures); the
+summary goes to ``benchmarks/results/arsq_paper_protocol.{json,md}``. Run the grids from a git worktree pinned at
+one commit (each ``run.json`` records it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from _shared import RESULTS, add_numbers, machine, run_meta, write_json  # noqa: E402
+from suboptimal_data import compare  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+TASKS = {"hopper": "Hopper-v5", "halfcheetah": "HalfCheetah-v5", "walker2d": "Walker2d-v5"}
+QUALITIES = ("medium", "medium-replay", "medium-expert")
+ALGOS = ("arsq", "cqn", "bc")
+#: The paper's headline ratios of ARSQ's score to CQN's (abstract and Sec. 5.1, Fig. 4 and 5).
+PAPER_RATIOS = {"all": 1.62, "bottom30": 2.0}
+DEFAULTS = dict(steps=50_000, eval_every=5_000, eval_episodes=10, dataset_steps=100_000)
+
+
+def datasets(walker: bool) -> list[str]:
+    """The datasets of the grid, e.g. ``hopper-medium-replay``."""
+    tasks = [t for t in TASKS if walker or t != "walker2d"]
+    return [f"{t}-{q}" for t in tasks for q in QUALITIES]
+
+
+def task_of(dataset: str) -> str:
+    return TASKS[dataset.split("-", 1)[0]]
+
+
+def quality_of(dataset: str) -> str:
+    return dataset.split("-", 1)[1]
+
+
+def dataset_id(dataset: str) -> str:
+    """The Minari id the grid trains on: ``c2f/<task>/<quality>-v0`` (:func:`c2f_envs.make_dataset`'s default)."""
+    from c2f_envs.datasets import default_dataset_id
+
+    return default_dataset_id(task_of(dataset), quality_of(dataset))
+
+
+def ensure_dataset(dataset: str, args: argparse.Namespace) -> str:
+    """Make the dataset from the task's SAC run unless it exists; returns its Minari id."""
+    import minari
+
+    from c2f_envs import make_dataset
+
+    ds_id = dataset_id(dataset)
+    if ds_id in minari.list_local_datasets():
+        return ds_id
+    reference = Path(args.references) / task_of(dataset)
+    if not (reference / "progress.json").exists():
+        raise SystemExit(
+            f"{dataset}: no SAC reference run in {reference}; train it first: "
+            f"python -m c2f_envs.datasets.locomotion --env {task_of(dataset)} --steps 300000"
+        )
+    print(f"dataset: {ds_id} from {reference} ...", flush=True)
+    make_dataset(task_of(dataset), quality_of(dataset), n_steps=args.dataset_steps, reference=reference)
+    return ds_id
+
+
+def grids(args: argparse.Namespace) -> list[tuple[str, str, str]]:
+    """``(name, dataset, source)`` of every grid: one per dataset, plus the bottom-30% grid if asked."""
+    out = [(d, d, f"minari:{dataset_id(d)}") for d in (args.datasets or datasets(args.walker))]
+    if args.bottom30:
+        out.append((f"{args.bottom30}-bottom30", args.bottom30, f"minari:{dataset_id(args.bottom30)}?select=bottom30"))
+    return out
+
+
+def runner_argv(args: argparse.Namespace, name: str, dataset: str, source: str) -> list[str]:
+    """The ``python -m sb3_c2f.benchmark`` command line of one grid."""
+    return [
+        "--tasks", task_of(dataset),
+        "--algos", *args.algos,
+        "--dataset", source,
+        "--bc-data", "all",
+        "--conf-dir", str(Path(args.conf_root) / dataset),
+        "--steps", str(args.steps),
+        "--eval-every", str(args.eval_every),
+        "--eval-episodes", str(args.eval_episodes),
+        "--seeds", *map(str, args.seeds),
+        "--out", str(Path(args.runs) / name),
+        "--workers", str(args.workers),
+        "--threads", str(args.threads),
+        "--no-progress",
+    ]  # fmt: skip
+
+
+def summarise(args: argparse.Namespace) -> dict[str, Any]:
+    """Final normalised scores per grid and algorithm (finished runs), ARSQ - CQN and ARSQ / CQN."""
+    from sb3_c2f.benchmark import report
+
+    summary: dict[str, Any] = {"grids": {}, "paper_ratios": PAPER_RATIOS}
+    pooled: dict[str, list[dict[str, Any]]] = {"all": [], "bottom30": []}
+    for name, _, source in grids(args):
+        runs = [r for r in report.collect(Path(args.runs) / name) if r.finished and r.algo in args.algos]
+        rows = [
+            {"task": name, "algo": r.algo, "seed": r.seed, "final": 100 * r.final_score,
+             "curve": (100 * r.score).round(2).tolist(), "timesteps": r.timesteps.tolist(),
+             "run_minutes": round(float(r.elapsed_seconds[-1]) / 60, 1)}
+            for r in runs
+        ]  # fmt: skip
+        summary["grids"][name] = {"dataset": source, "rows": rows, **compare(rows, list(args.algos), "final")}
+        pooled["bottom30" if name.endswith("-bottom30") else "all"].extend(rows)
+    summary["pooled"] = {k: compare(v, list(args.algos), "final") for k, v in pooled.items() if v}
+    return summary
+
+
+def _cell(value: float | None) -> str:
+    return "-" if value is None else f"{value:.1f}"
+
+
+def markdown(summary: dict[str, Any], meta: dict[str, Any]) -> str:
+    args = meta["args"]
+    algos = args["algos"]
+    lines = [
+        "# ARSQ under the paper's D4RL protocol (issue 24)",
+        "",
+        f"`{meta['command']}` at {meta['commit'][:7]} on {meta['machine']}. Budget: "
+        f"{args['steps']:,} online env steps per run (the paper: 500k), evaluations every {args['eval_every']:,} "
+        f"steps on {args['eval_episodes']} held-out episodes, seeds {args['seeds']}, datasets of "
+        f"{args['dataset_steps']:,} transitions made locally by D4RL's recipe (medium-replay: the SAC run's buffer "
+        "up to its medium checkpoint). Every episode is BC data; dense rewards; the authors' per-dataset settings "
+        f"(`{args['conf_root']}`). Score: D4RL's normalised score of the last evaluation (100 = the SAC run's best "
+        "checkpoint), mean over the seeds every algorithm finished.",
+        "",
+        f"| grid | pairs | {' | '.join(algos)} | ARSQ - CQN [95% CI] | ARSQ / CQN |",
+        "|---|---|" + "---|" * (len(algos) + 2),
+    ]
+    for name, grid in [*summary["grids"].items(), *(("pooled: " + k, v) for k, v in summary["pooled"].items())]:
+        diff = grid.get("arsq_minus_cqn")
+        diff_text = "-" if diff is None else f"{diff['mean']:.1f} [{_cell(diff['ci95'][0])}, {_cell(diff['ci95'][1])}]"
+        ratio = grid.get("arsq_over_cqn")
+        lines.append(
+            f"| {name} | {grid['pairs']} | {' | '.join(_cell(grid['mean'].get(a)) for a in algos)} | {diff_text} | "
+            f"{'-' if ratio is None else f'{ratio:.2f}x'} |"
+        )
+    lines += [
+        "",
+        f"The paper's ratios of ARSQ's score to CQN's: {PAPER_RATIOS['all']}x over the nine datasets, about "
+        f"{PAPER_RATIOS['bottom30']}x with the bottom 30% of the data as BC data.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    add_numbers(p, **DEFAULTS)
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    p.add_argument("--algos", nargs="+", default=list(ALGOS))
+    p.add_argument("--walker", action="store_true", help="add Walker2d-v5's three datasets")
+    p.add_argument("--datasets", nargs="+", help="only these datasets, e.g. hopper-medium (default: all)")
+    p.add_argument(
+        "--conf-root", default=str(ROOT / "zoo_configs" / "d4rl"), help="folder of the <dataset>/<algo>.yml configs"
+    )
+    p.add_argument("--bottom30", default="hopper-medium-replay", help="the dataset of the bottom-30%% grid ('' none)")
+    p.add_argument("--runs", default="runs/arsq_protocol", help="the grids' folders")
+    p.add_argument("--references", default="runs/locomotion", help="the SAC reference runs (train_reference)")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--results", default=str(RESULTS), help="where arsq_paper_protocol.{json,md} go")
+    p.add_argument("--list", action="store_true", help="print the grids and their state, run nothing")
+    p.add_argument("--summary-only", action="store_true", help="summarise the grids' finished runs only")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    for name in [*(args.datasets or []), *([args.bottom30] if args.bottom30 else [])]:
+        if name not in datasets(True):
+            raise SystemExit(f"{name}: not a dataset of the protocol; choose from {', '.join(datasets(True))}")
+    if args.list:
+        for name, _, source in grids(args):
+            folder = Path(args.runs) / name
+            done = len(list(folder.glob("*/*/run.json"))) if folder.exists() else 0
+            print(f"{name}: {source}, {len(args.algos) * len(args.seeds)} runs, {done} started or finished")
+        return 0
+    if not args.summary_only:
+        from sb3_c2f.benchmark import main as benchmark_main
+
+        for name, dataset, source in grids(args):
+            ensure_dataset(dataset, args)
+            code = benchmark_main(runner_argv(args, name, dataset, source))
+            if code:
+                print(f"{name}: the runner exited with {code}", file=sys.stderr)
+    summary = summarise(args)
+    meta = run_meta(args, machine=machine())
+    record = {"meta": meta, **summary}
+    results = Path(args.results)
+    write_json(results / "arsq_paper_protocol.json", record)
+    (results / "arsq_paper_protocol.md").write_text(markdown(summary, meta))
+    print(markdown(summary, meta))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
