@@ -169,7 +169,8 @@ def test_paper_protocol_script_makes_the_dataset_runs_its_grid_and_summarises(ru
     assert grid["dataset"] == "minari:c2f/hopper/medium-v0" and grid["pairs"] == 1
     refs = locomotion.dataset_references("c2f/hopper/medium-v0")
     for row in grid["rows"]:
-        result = json.loads((tmp_path / "runs" / "hopper-medium" / row["algo"] / "Hopper-v5_1" / "run.json").read_text())
+        run_dir = tmp_path / "runs" / "hopper-medium" / row["algo"] / "Hopper-v5_1"
+        result = json.loads((run_dir / "run.json").read_text())
         assert row["final"] == pytest.approx(result["final_score"])
         assert row["final"] == pytest.approx(100 * (result["final_return"] - refs[0]) / (refs[1] - refs[0]))
         assert grid["mean"][row["algo"]] == pytest.approx(row["final"])  # one seed: the mean is the run
