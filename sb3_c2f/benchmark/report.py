@@ -79,6 +79,11 @@ class RunData:
     def final_score(self) -> float:
         return float(self.score[-1])
 
+    @property
+    def final_success(self) -> float:
+        """The success rate of the last evaluation (whatever the metric)."""
+        return float(self.success[-1])
+
 
 def _read_run(run_dir: Path) -> RunData | None:
     info = read_json(run_dir / "run.json")
