@@ -19,11 +19,13 @@ Usage::
     python benchmarks/h2h_fair.py --list                      # the runs in submission order, and their state
     python benchmarks/h2h_fair.py                             # run (resumes; finished runs are skipped)
     python benchmarks/h2h_fair.py --tiers 1                   # only the first tier
-    python benchmarks/h2h_fair.py --report-only               # rewrite runs/h2h_fair's reports
+    python benchmarks/h2h_fair.py --report-only               # rewrite runs/h2h_fair's reports and claims.md
     python benchmarks/h2h_fair.py --snapshot-only             # copy reports and finished runs to the snapshot
 
 Run it from a git worktree pinned at one commit (each run's ``run.json`` records the commit). The reports
-(``results.md``, ``results.csv``, figures) are the runner's, in ``--out``. ``--snapshot``
+(``results.md``, ``results.csv``, figures) are the runner's, in ``--out``; ``claims.md`` beside them
+(:func:`claims`) is what the README may state per task: CQN against BC and against the strongest fair baseline,
+with a verdict only where the paired interval excludes 0. ``--snapshot``
 (``benchmarks/results/h2h_fair/``) keeps the reports and, under ``runs/``, the demo files and the small files
 of every finished run (``run.json``, ``evaluations.npz``, monitor and config files; no model, no
 checkpoint), which is all the runner needs to skip a run and the report to count it: a fresh checkout
@@ -40,6 +42,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -68,6 +72,10 @@ PLAN: tuple[tuple[int, tuple[str, ...], tuple[int, ...], tuple[str, ...] | None]
     (3, ("cqn", "drqv2plus", "bc"), (2,), None),
     (4, ("arsq",), (0, 1), ARSQ_TASKS),
 )
+
+
+#: The RL baselines with the papers' BC term: the strongest of them per task is CQN's fair comparison.
+FAIR_BASELINES = ("drqv2plus", "td3bc", "rlpd")
 
 
 def tasks() -> tuple[str, ...]:
@@ -120,7 +128,7 @@ def snapshot(out: Path, dest: Path, grid: Sequence[Any]) -> int:
     from sb3_c2f.benchmark.runner import run_status
 
     dest.mkdir(parents=True, exist_ok=True)
-    for name in ("results.md", "results.csv", "learning_curves.png", "aggregate.png"):
+    for name in ("results.md", "results.csv", "learning_curves.png", "aggregate.png", "claims.md"):
         if (out / name).exists():
             shutil.copy2(out / name, dest / name)
     for demo in (out / "demos").glob("*.npz"):
@@ -153,6 +161,81 @@ def restore(source: Path, out: Path) -> int:
     return restored
 
 
+def _compare(mine: dict[int, float], other: dict[int, float]) -> dict[str, Any]:
+    """CQN minus another algorithm over the seeds both finished (the runs share demos and evaluation seeds)."""
+    from sb3_c2f.benchmark.report import mean_ci
+
+    seeds = sorted(set(mine) & set(other))
+    if not seeds:
+        return {"seeds": 0, "diff": None, "ci95": None, "verdict": "n/a"}
+    diff, low, high = mean_ci([mine[s] - other[s] for s in seeds])
+    if len(seeds) < 2:
+        verdict = "n/a"  # no interval from one pair
+    else:
+        verdict = "ahead" if low > 0 else "behind" if high < 0 else "level (CI includes 0)"
+    return {"seeds": len(seeds), "diff": diff, "ci95": None if len(seeds) < 2 else [low, high], "verdict": verdict}
+
+
+def claims(runs: Sequence[Any]) -> list[dict[str, Any]]:
+    """Per task, CQN's final success against ``bc`` and against the strongest fair baseline (of
+    :data:`FAIR_BASELINES`, the highest mean final success over its finished seeds): the means and the paired
+    difference with its Student-t 95% interval. The verdict says ``ahead`` or ``behind`` only where that interval
+    excludes 0; the rule is fixed before the numbers, whatever they show.
+
+    :param runs: the runner's :class:`~sb3_c2f.benchmark.report.RunData` of the grid
+    """
+    finals: dict[tuple[str, str], dict[int, float]] = {}
+    for r in runs:
+        if r.finished:
+            finals.setdefault((r.task, r.algo), {})[r.seed] = r.final_success
+    rows = []
+    for task in tasks():
+        cqn = finals.get((task, "cqn"), {})
+        fair = {a: finals[(task, a)] for a in FAIR_BASELINES if (task, a) in finals}
+        best = max(fair, key=lambda a: float(np.mean(list(fair[a].values()))), default=None)
+        row: dict[str, Any] = {"task": task, "strongest_fair_baseline": best}
+        for name, values in (("cqn", cqn), ("bc", finals.get((task, "bc"), {})), ("fair", fair.get(best, {}))):
+            row[name] = {"mean": float(np.mean(list(values.values()))) if values else None, "seeds": len(values)}
+        row["cqn_minus_bc"] = _compare(cqn, finals.get((task, "bc"), {}))
+        row["cqn_minus_fair"] = _compare(cqn, fair.get(best, {}))
+        rows.append(row)
+    return rows
+
+
+def claims_markdown(rows: Sequence[dict[str, Any]]) -> str:
+    """The claims table (``claims.md``): what the README's head-to-head may state, per task."""
+
+    def pct(x: float | None) -> str:
+        return "-" if x is None else f"{100 * x:.0f}%"
+
+    def diff(c: dict[str, Any]) -> str:
+        if c["diff"] is None:
+            return "-"
+        ci = "" if c["ci95"] is None else f" [{100 * c['ci95'][0]:+.0f}, {100 * c['ci95'][1]:+.0f}]"
+        return f"{100 * c['diff']:+.0f}{ci} ({c['seeds']} seed{'s' * (c['seeds'] != 1)}): {c['verdict']}"
+
+    lines = [
+        "# The fair head-to-head: CQN against BC and the strongest fair baseline, per task",
+        "",
+        "Final success (mean over finished seeds; seeds in brackets). The strongest fair baseline is the one of "
+        f"{', '.join(FAIR_BASELINES)} (the RL baselines with the papers' BC term) with the highest mean on the task. "
+        "Differences in points, paired by seed, with a Student-t 95% interval; 'ahead' or 'behind' only where the "
+        "interval excludes 0. Written by `python benchmarks/h2h_fair.py --report-only`.",
+        "",
+        "| task | cqn | bc | strongest fair baseline | CQN - BC | CQN - strongest |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        fair = "-" if r["strongest_fair_baseline"] is None else (
+            f"{r['strongest_fair_baseline']} {pct(r['fair']['mean'])} ({r['fair']['seeds']})"
+        )  # fmt: skip
+        lines.append(
+            f"| `{r['task']}` | {pct(r['cqn']['mean'])} ({r['cqn']['seeds']}) | {pct(r['bc']['mean'])} "
+            f"({r['bc']['seeds']}) | {fair} | {diff(r['cqn_minus_bc'])} | {diff(r['cqn_minus_fair'])} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--tiers", type=int, nargs="+", default=[1, 2, 3, 4])
@@ -183,8 +266,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"snapshot: {snapshot(out, dest, grid)} finished runs -> {dest}")
         return 0
     if own.report_only:
+        from sb3_c2f.benchmark.report import collect
+
         write_reports(out, grid, reps=args.bootstrap_reps)
+        (out / "claims.md").write_text(claims_markdown(claims(collect(out, grid))))
         print((out / "results.md").read_text())
+        print((out / "claims.md").read_text())
         return 0
     if own.list:
         tier_of = {(t, a, s): tier for tier, t, a, s in planned(own.tiers)}

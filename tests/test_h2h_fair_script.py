@@ -70,3 +70,35 @@ def test_snapshot_keeps_the_finished_runs_light_files_and_restore_brings_them_ba
     assert h2h.restore(dest, fresh) == 1 and h2h.restore(dest, fresh) == 0  # nothing is overwritten
     moved = h2h.specs(h2h.runner_args(["--out", str(fresh)]), [1])[0]
     assert run_status(moved) == "finished" and (fresh / "demos" / "task_10.npz").read_bytes() == b"demo"
+
+
+def test_claims_pick_the_strongest_fair_baseline_and_judge_only_outside_the_interval():
+    import numpy as np
+
+    from sb3_c2f.benchmark.report import RunData
+
+    h2h = load_benchmark_script("h2h_fair")
+    task = h2h.tasks()[0]
+
+    def run(algo, seed, final, finished=True):
+        return RunData(task, algo, seed, 10_000, finished, np.array([0, 10_000]), np.array([0.0, final]),
+                       np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), 25, Path("."))  # fmt: skip
+
+    runs = [
+        *(run("cqn", s, v) for s, v in enumerate((0.80, 0.84, 0.76))),
+        *(run("bc", s, v) for s, v in enumerate((0.40, 0.48, 0.44))),
+        *(run("drqv2plus", s, v) for s, v in enumerate((0.60, 0.96, 0.80))),
+        run("td3bc", 0, 0.20), run("td3bc", 1, 0.24),
+        run("rlpd", 0, 1.0, finished=False),  # unfinished: not a candidate
+    ]  # fmt: skip
+    row = h2h.claims(runs)[0]
+    assert row["task"] == task and row["strongest_fair_baseline"] == "drqv2plus"
+    assert row["cqn"] == {"mean": np.mean([0.80, 0.84, 0.76]), "seeds": 3}
+    vs_bc, vs_fair = row["cqn_minus_bc"], row["cqn_minus_fair"]
+    assert vs_bc["seeds"] == 3 and vs_bc["diff"] == np.mean([0.40, 0.36, 0.32])
+    # differences 0.40, 0.36, 0.32: mean 0.36, sd 0.04, t(0.975, 2) = 4.303 -> half width 0.0994
+    assert np.allclose(vs_bc["ci95"], [0.36 - 0.09937, 0.36 + 0.09937], atol=1e-4) and vs_bc["verdict"] == "ahead"
+    assert vs_fair["verdict"] == "level (CI includes 0)"  # +0.20, -0.12, -0.04
+    assert h2h.claims(runs[:1] + runs[3:4])[0]["cqn_minus_bc"]["verdict"] == "n/a"
+    text = h2h.claims_markdown([row])
+    assert f"| `{task}` | 80% (3) | 44% (3) | drqv2plus 79% (3) | +36 [+26, +46] (3 seeds): ahead |" in text
