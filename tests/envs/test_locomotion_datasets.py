@@ -143,6 +143,27 @@ def test_runner_scores_a_locomotion_grid_by_normalised_return(run, tmp_path, mon
         cli.main(["--tasks", TASK, "--algos", "bc", "--out", str(tmp_path / "none")])
 
 
+def test_paper_protocol_script_builds_one_runner_grid_per_dataset():
+    """The fast smoke of the end-to-end test below: the grids and the runner command of each (exact)."""
+    from conftest import load_benchmark_script
+
+    script = load_benchmark_script("arsq_paper_protocol")
+    args = script.parser().parse_args(["--runs", "r", "--conf-root", "c"])
+    names = [name for name, _, _ in script.grids(args)]
+    assert names == [*(f"{t}-{q}" for t in ("hopper", "halfcheetah") for q in script.QUALITIES),
+                     "hopper-medium-replay-bottom30"]  # fmt: skip
+    name, dataset, source = script.grids(args)[-1]
+    assert source == "minari:c2f/hopper/medium-replay-v0?select=bottom30"
+    assert script.runner_argv(args, name, dataset, source) == [
+        "--tasks", "Hopper-v5", "--algos", "arsq", "cqn", "bc", "--dataset", source, "--bc-data", "all",
+        "--conf-dir", "c/hopper-medium-replay", "--steps", "50000", "--eval-every", "5000", "--eval-episodes", "10",
+        "--seeds", "0", "1", "--out", "r/hopper-medium-replay-bottom30", "--workers", "2", "--threads", "1",
+        "--no-progress",
+    ]  # fmt: skip
+    assert len(script.grids(script.parser().parse_args(["--walker", "--bottom30", ""]))) == 9
+
+
+@pytest.mark.slow
 def test_paper_protocol_script_makes_the_dataset_runs_its_grid_and_summarises(run, tmp_path, monkeypatch):
     """benchmarks/arsq_paper_protocol.py end to end at a tiny size: the dataset from the SAC run, the runner's
     grid with the dataset's configs, the summary of normalised scores (issue 24)."""
