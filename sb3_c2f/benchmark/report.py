@@ -58,7 +58,7 @@ class RunData:
     run_dir: Path
     #: The observation mode: ``"state"``, or the pixel mode with its cameras, image size and frame stack.
     observations: str = "state"
-    #: ``(ref_min_score, ref_max_score)`` of a run scored by return (see :func:`score`), else ``None``.
+    #: ``(ref_min_score, ref_max_score)`` of a run scored by return (see :attr:`score`), else ``None``.
     score_refs: tuple[float, float] | None = None
 
     @property
