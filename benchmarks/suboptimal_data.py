@@ -13,6 +13,9 @@ Usage (from the repository root)::
     python -m benchmarks.suboptimal_data --algos cqn --qualities mixed    # one lane of a split grid
     python -m benchmarks.suboptimal_data --summary-only    # summarise runs/ds_<quality> only
 
+The ARSQ paper's protocol (issue 24) is ``--reward dense --bc-data all``: the simulators' shaped rewards and
+every episode as BC data; its runs live in ``ds_<quality>_dense_all`` beside the sparse-reward ones.
+
 Runs live in ``<runs>/ds_<quality>`` (the runner's layout and reports); the summary goes to
 ``benchmarks/results/suboptimal_data.{json,md}``.
 """
@@ -43,6 +46,12 @@ ALGOS = ("arsq", "cqn", "sac")
 DEFAULTS = dict(demos=50, pretrain=750, steps=500, eval_every=250, eval_episodes=20, seeds=[0, 1])
 
 
+def run_folder(args: argparse.Namespace, quality: str) -> Path:
+    """``<runs>/ds_<quality>``, with ``_dense`` and ``_<bc-data>`` for a protocol other than the default."""
+    tags = [*(["dense"] if args.reward == "dense" else []), *([args.bc_data] if args.bc_data else [])]
+    return Path(args.runs) / "_".join([f"ds_{quality}", *tags])
+
+
 def runner_argv(args: argparse.Namespace, quality: str) -> list[str]:
     """The ``python -m sb3_c2f.benchmark`` command line of one quality."""
     return [
@@ -55,16 +64,18 @@ def runner_argv(args: argparse.Namespace, quality: str) -> list[str]:
         "--eval-every", str(args.eval_every),
         "--eval-episodes", str(args.eval_episodes),
         "--seeds", *map(str, args.seeds),
-        "--out", str(Path(args.runs) / f"ds_{quality}"),
+        "--out", str(run_folder(args, quality)),
+        "--reward", args.reward,
+        *(["--bc-data", args.bc_data] if args.bc_data else []),
         "--workers", str(args.workers),
         "--threads", str(args.threads),
         "--no-progress",
     ]  # fmt: skip
 
 
-def dataset_success(out: Path, task: str, quality: str, episodes: int) -> float | None:
+def dataset_success(out: Path, task: str, quality: str, episodes: int, reward: str = "sparse") -> float | None:
     """Success rate of the dataset file the runner trained on (``None`` if it is not there)."""
-    path = dataset_path(out, task, quality, episodes)
+    path = dataset_path(out, task, quality, episodes, reward)
     return float(np.mean([episode_success(ep) for ep in load_episodes(path)])) if path.exists() else None
 
 
@@ -116,7 +127,9 @@ def compare(rows: list[dict[str, Any]], algos: list[str], phase: str) -> dict[st
 def check_setting(run: report.RunData, args: argparse.Namespace, quality: str) -> None:
     """Refuse to summarise a run folder made with another budget than the one the summary states."""
     expected = {k: getattr(args, k) for k in ("steps", "eval_every", "eval_episodes", "pretrain")}
-    expected["demos"] = dataset_path(Path(args.runs), run.task, quality, args.demos).name
+    expected["demos"] = dataset_path(run_folder(args, quality), run.task, quality, args.demos, args.reward).name
+    if args.bc_data:
+        expected["bc_data"] = args.bc_data
     settings = read_json(run.run_dir / "run.json")["settings"]
     diff = {k: (settings.get(k), v) for k, v in expected.items() if settings.get(k) != v}
     if diff:
@@ -130,21 +143,21 @@ def summarise(args: argparse.Namespace) -> dict[str, Any]:
     rows: list[dict[str, Any]] = []
     datasets: dict[str, dict[str, float | None]] = {}
     for quality in args.qualities:
-        out = Path(args.runs) / f"ds_{quality}"
+        out = run_folder(args, quality)
         runs = [
             r for r in report.collect(out) if r.task in args.tasks and r.algo in args.algos and r.seed in args.seeds
         ]
         for run in runs:
             check_setting(run, args, quality)
         rows += run_rows(runs, quality)
-        datasets[quality] = {t: dataset_success(out, t, quality, args.demos) for t in args.tasks}
+        datasets[quality] = {t: dataset_success(out, t, quality, args.demos, args.reward) for t in args.tasks}
     aggregate = {
         q: {phase: compare([r for r in rows if r["quality"] == q], args.algos, phase) for phase in ("offline", "final")}
         for q in args.qualities
     }
     per_algo = {a: [r["run_minutes"] for r in rows if r["algo"] == a] for a in args.algos}
     minutes = {a: float(np.mean(m)) for a, m in per_algo.items() if m}
-    setting = {k: getattr(args, k) for k in ("tasks", "qualities", "algos", *DEFAULTS)}
+    setting = {k: getattr(args, k) for k in ("tasks", "qualities", "algos", "reward", "bc_data", *DEFAULTS)}
     return {"setting": setting, "datasets": datasets, "aggregate": aggregate, "run_minutes": minutes, "runs": rows}
 
 
@@ -161,7 +174,10 @@ def markdown(summary: dict[str, Any], command: str) -> str:
         f"Command: `{command}`. {s['demos']} episodes per dataset (`c2f_envs.dataset_episodes`, reset seeds "
         f"0-{s['demos'] - 1}), {s['pretrain']:,} offline updates, then {s['steps']:,} online env steps; success of the "
         f"deterministic policy on {s['eval_episodes']} held-out episodes, seeds {', '.join(map(str, s['seeds']))}. "
-        "*offline*: the evaluation after pretraining (step 0); *final*: the last evaluation. State observations, "
+        "*offline*: the evaluation after pretraining (step 0); *final*: the last evaluation. "
+        f"{s.get('reward', 'sparse').capitalize()} rewards; BC data: "
+        f"{'every episode' if s.get('bc_data') == 'all' else s.get('bc_data') or 'each algorithm default'}. "
+        "State observations, "
         "the packaged zoo configs (faithful defaults). Per-seed values in brackets. Minutes per run (mean): "
         + ", ".join(f"{a} {m:.1f}" for a, m in summary["run_minutes"].items())
         + ".",
@@ -211,6 +227,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--eval-episodes", type=int, default=DEFAULTS["eval_episodes"])
     parser.add_argument("--seeds", type=int, nargs="+", default=DEFAULTS["seeds"])
     parser.add_argument("--runs", default="runs", help="folder of the run folders ds_<quality>")
+    parser.add_argument("--reward", choices=("sparse", "dense"), default="sparse", help="the tasks' reward")
+    parser.add_argument("--bc-data", choices=("successes", "all"), default=None, help="BC data (default: each's)")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--summary-only", action="store_true", help="only summarise the runs already there")

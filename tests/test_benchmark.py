@@ -730,3 +730,33 @@ def test_bc_data_all_gives_every_algorithm_the_failed_episodes_too(tiny_conf):
     assert "bc_data" not in spec.settings()
     assert RunSpec(TASK, "cqn", 0, 100, 50, 3, 50, "d.npz", "out", bc_data="all").settings()["bc_data"] == "all"
     assert "--bc-data" in cli.parser().format_help()
+
+
+def test_dense_rewards_reach_the_demos_the_dataset_and_every_env_of_the_grid(tmp_path):
+    """Issue 24: --reward dense records the demos and datasets with the simulator's shaped reward, names it in
+    their files and in each run's settings, and makes the grid's envs with it; tasks without one are refused."""
+    task = "C2F/MW-drawer-open-v3"
+    args = cli.parser().parse_args(
+        ["--tasks", task, "--algos", "cqn", "--reward", "dense", "--demos", "1", "--out", str(tmp_path)]
+    )
+    (spec,) = cli.build_specs(args)
+    assert Path(spec.demos_path).name == "C2F-MW-drawer-open-v3_1_dense.npz"
+    assert spec.env_overrides() == {"reward": "dense"} and spec.settings()["env"] == {"reward": "dense"}
+    (demo,) = load_episodes(spec.demos_path)
+    sparse = c2f_envs.generate_demos(task, 1, seed=0)[0]
+    np.testing.assert_array_equal(demo["actions"], sparse["actions"])  # the same expert, the same episode
+    assert set(np.unique(sparse["rewards"])) <= {0.0, 1.0} and len(np.unique(demo["rewards"])) > 2
+    _, factory, _ = algos.prepare("cqn", task, [demo], env_overrides=spec.env_overrides())
+    env = factory()
+    env.reset(seed=0)
+    assert env.unwrapped.reward_mode == "dense"
+    env.close()
+    path = cli.dataset_file(tmp_path, task, "noisy", 1, "dense")
+    assert path.name == "C2F-MW-drawer-open-v3_noisy_dense_1.npz"
+    assert len(np.unique(load_episodes(path)[0]["rewards"])) > 2
+    for bad in (TASK, "Hopper-v5"):
+        with pytest.raises(SystemExit, match="no shaped reward to switch to"):
+            cli.build_specs(cli.parser().parse_args(
+                ["--tasks", bad, "--reward", "dense", "--out", str(tmp_path), "--dataset", "minari:x/y-v0"]
+                if bad == "Hopper-v5" else ["--tasks", bad, "--reward", "dense", "--out", str(tmp_path)]
+            ))  # fmt: skip

@@ -39,10 +39,16 @@ def _fake_run(out: Path, task: str, algo: str, seed: int, success: list[float], 
 
 
 def test_runner_argv_is_a_valid_runner_command(script):
-    args = argparse.Namespace(tasks=TASKS, algos=["arsq", "cqn"], runs="runs", workers=1, threads=1, **script.DEFAULTS)
+    args = argparse.Namespace(tasks=TASKS, algos=["arsq", "cqn"], runs="runs", workers=1, threads=1, reward="sparse",
+                              bc_data=None, **script.DEFAULTS)  # fmt: skip
     parsed = runner_parser().parse_args(script.runner_argv(args, "mixed"))
     assert (parsed.dataset, parsed.demos, parsed.pretrain, parsed.steps) == ("mixed", 50, 750, 500)
     assert parsed.out == str(Path("runs") / "ds_mixed") and parsed.seeds == [0, 1] and parsed.tasks == TASKS
+    assert (parsed.reward, parsed.bc_data) == ("sparse", None)
+    # The ARSQ paper's protocol (issue 24): dense rewards, every episode as BC data, its own run folders.
+    paper = argparse.Namespace(**{**vars(args), "reward": "dense", "bc_data": "all"})
+    parsed = runner_parser().parse_args(script.runner_argv(paper, "mixed"))
+    assert (parsed.reward, parsed.bc_data, parsed.out) == ("dense", "all", str(Path("runs") / "ds_mixed_dense_all"))
 
 
 def test_summary_pairs_runs_and_computes_offline_and_final(script, tmp_path, monkeypatch):

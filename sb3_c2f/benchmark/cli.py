@@ -89,6 +89,14 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--cameras", nargs="+", default=None, help="cameras of a pixel mode (default: the task's)")
     p.add_argument("--image-size", type=int, default=None, help="image size of a pixel mode (default: the config's)")
     p.add_argument("--frame-stack", type=int, default=1, help="observations stacked by the env (default 1)")
+    p.add_argument(
+        "--reward",
+        choices=("sparse", "dense"),
+        default="sparse",
+        help="the tasks' reward for every algorithm and in the demos/dataset: sparse (1 on success, the default) or "
+        "dense (the simulator's shaped reward: Meta-World's, robosuite's reward_shaping; the ARSQ paper's D4RL "
+        "protocol)",
+    )
     p.add_argument("--out", default=DEFAULT_OUT, help="output folder (rl-zoo3 layout plus the reports)")
     p.add_argument("--eval-every", type=int, default=None, help="env steps between evaluations (default: steps // 6)")
     p.add_argument("--eval-episodes", type=int, default=25, help="held-out episodes per evaluation")
@@ -153,56 +161,65 @@ def make_demos(env_id: str, n: int, **make_kwargs: Any) -> list[Any]:
 def demo_file(out: Path, env_id: str, n: int, view: dict[str, Any] | None = None) -> Path:
     """Generate the demos once per task and observation mode and keep them in ``<out>/demos/`` (reused on resume).
 
-    :param view: ``obs``, ``cameras`` and ``image_size`` of a pixel mode (named in the file), or None for state
+    :param view: ``obs``, ``cameras`` and ``image_size`` of a pixel mode and ``reward="dense"`` (each named in
+        the file), or None for state observations and sparse rewards
     """
     from sb3_c2f.benchmark.runner import env_dir_name
     from sb3_c2f.common.demos import save_episodes
 
     tag = ""
-    if view:
+    if view and view.get("obs", "state") != "state":
         cams = "-".join(view.get("cameras") or ["default"])
         tag = f"_{view['obs'].replace('+', '-')}_{cams}_{view.get('image_size') or 'default'}"
+    tag += _reward_tag(view)
     path = out / "demos" / f"{env_dir_name(env_id)}_{n}{tag}.npz"
     if not path.exists():
         save_episodes(path, make_demos(env_id, n, **(view or {})))
     return path
 
 
-def dataset_path(out: Path, env_id: str, source: str, n: int) -> Path:
+def _reward_tag(make_kwargs: dict[str, Any] | None) -> str:
+    """``"_dense"`` in a demo or dataset file's name when its rewards are dense (the name is a run setting)."""
+    return "_dense" if (make_kwargs or {}).get("reward", "sparse") != "sparse" else ""
+
+
+def dataset_path(out: Path, env_id: str, source: str, n: int, reward: str = "sparse") -> Path:
     """Where :func:`dataset_file` keeps the ``--dataset`` episodes of a task (the file name is a run setting)."""
     from sb3_c2f.benchmark.runner import env_dir_name
     from sb3_c2f.common.demos import split_source
 
     base, select = split_source(source)
-    tag = f"_{select}" if select else ""
+    tag = (f"_{select}" if select else "") + _reward_tag({"reward": reward})
     if base.startswith("minari:"):
         return out / "demos" / f"{env_dir_name(env_id)}_minari-{base[len('minari:') :].replace('/', '-')}{tag}.npz"
     return out / "demos" / f"{env_dir_name(env_id)}_{base}{tag}_{n}.npz"
 
 
-def dataset_file(out: Path, env_id: str, source: str, n: int) -> Path:
+def dataset_file(out: Path, env_id: str, source: str, n: int, reward: str = "sparse") -> Path:
     """The ``--dataset`` episodes of a task, once, in ``<out>/demos/`` (reused on resume; its name is a setting).
 
     :param source: a quality of :func:`c2f_envs.make_dataset` (``n`` episodes, reset seeds from 0) or
         ``minari:<id>`` (the dataset's own episodes), optionally with ``?select=...``
+    :param reward: the reward the quality's episodes are recorded with (a Minari dataset keeps its own)
     """
     from c2f_envs.datasets import dataset_episodes
     from sb3_c2f.common.demos import resolve_demonstrations, save_episodes, select_episodes, split_source
 
-    path = dataset_path(out, env_id, source, n)
+    path = dataset_path(out, env_id, source, n, reward)
     if path.exists():
         return path
     base, select = split_source(source)
     if base.startswith("minari:"):
         save_episodes(path, resolve_demonstrations(source))
     else:
-        episodes = dataset_episodes(env_id, base, n, seed=0)
+        episodes = dataset_episodes(env_id, base, n, seed=0, **({"reward": reward} if reward != "sparse" else {}))
         save_episodes(path, episodes if select is None else select_episodes(episodes, select))
     return path
 
 
-def check_dataset(source: str, tasks: Sequence[str]) -> tuple[float, float] | None:
-    """Refuse a ``--dataset`` that is neither a quality nor ``minari:<id>``, or a Minari dataset of another task.
+def check_dataset(source: str, tasks: Sequence[str], reward: str = "sparse") -> tuple[float, float] | None:
+    """Refuse a ``--dataset`` that is neither a quality nor ``minari:<id>``, or a Minari dataset of another task
+    or of another reward than ``reward``.
 
     :return: the dataset's score references (``ref_min_score``, ``ref_max_score`` in its metadata) when it has
         them and its task has no success signal (a locomotion task): its runs are then scored by return
@@ -232,6 +249,10 @@ def check_dataset(source: str, tasks: Sequence[str]) -> tuple[float, float] | No
     if env_spec is not None and env_spec.id != tasks[0]:
         raise _fail(f"--dataset {source} was recorded on {env_spec.id}, not on {tasks[0]}")
     from c2f_envs.datasets.locomotion import LOCOMOTION_TASKS
+
+    recorded = (env_spec.kwargs or {}).get("reward", "sparse") if env_spec is not None else "sparse"
+    if tasks[0] not in LOCOMOTION_TASKS and recorded != reward:
+        raise _fail(f"--dataset {source} has {recorded} rewards: run it with --reward {recorded}")
 
     if tasks[0] not in LOCOMOTION_TASKS:
         return None
@@ -265,7 +286,17 @@ def build_specs(args: argparse.Namespace) -> list[Any]:
         raise _fail("--pretrain must be >= 0")
     check_extras(args.backend)
     check_tasks(args.tasks, args.dataset)
-    score_refs = None if args.dataset is None else check_dataset(args.dataset, args.tasks)
+    if args.reward != "sparse":
+        import c2f_envs
+
+        shaped = set(c2f_envs.list_tasks())  # Meta-World and robosuite: the simulators' shaped rewards
+        other = [t for t in args.tasks if t not in shaped]
+        if other:
+            raise _fail(
+                f"--reward {args.reward}: {other} have no shaped reward to switch to (the locomotion tasks' "
+                "rewards are dense already, the toy tasks' sparse only); use it with Meta-World or robosuite tasks"
+            )
+    score_refs = None if args.dataset is None else check_dataset(args.dataset, args.tasks, args.reward)
     try:
         check_algos(args.algos)
     except (ValueError, ImportError) as exc:
@@ -280,21 +311,23 @@ def build_specs(args: argparse.Namespace) -> list[Any]:
         raise _fail("--cameras and --image-size need a pixel mode: add --obs pixels or --obs pixels+state")
     if args.obs != "state" and args.dataset is not None:
         raise _fail("--dataset holds state observations: run it with --obs state")
-    view = None
+    view: dict[str, Any] | None = None
     if args.obs != "state":
         view = {"obs": args.obs, "cameras": args.cameras, "image_size": args.image_size or _config_image_size(args)}
         view = {k: v for k, v in view.items() if v}
+    if args.reward != "sparse":
+        view = {**(view or {}), "reward": args.reward}
     out = Path(args.out)
     demos = {}
     for task in args.tasks:
         if args.dataset is None:
-            mode = f", {args.obs}" if view else ""
+            mode = "".join(f", {v}" for v in (args.obs, args.reward) if v not in ("state", "sparse"))
             print(f"demos: {task} ({args.demos} scripted episodes{mode}) ...", flush=True)
             demos[task] = demo_file(out, task, args.demos, view)
         else:
             size = "" if args.dataset.startswith("minari:") else f", {args.demos} episodes"
             print(f"dataset: {task} ({args.dataset}{size}) ...", flush=True)
-            demos[task] = dataset_file(out, task, args.dataset, args.demos)
+            demos[task] = dataset_file(out, task, args.dataset, args.demos, args.reward)
     return [
         RunSpec(
             task,
@@ -316,6 +349,7 @@ def build_specs(args: argparse.Namespace) -> list[Any]:
             int(view.get("image_size", 0)) if view else 0,
             args.frame_stack,
             score_refs,
+            args.reward,
         )  # fmt: skip
         for task in args.tasks
         for algo in args.algos

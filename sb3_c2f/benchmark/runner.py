@@ -78,6 +78,8 @@ class RunSpec:
     :param cameras: the cameras of a pixel mode (empty: the task's default camera)
     :param image_size: the image size of a pixel mode (0: the config's ``env_kwargs``, else the task's default)
     :param frame_stack: observations stacked by the env (1: none)
+    :param reward: ``"sparse"`` (the tasks' default) or ``"dense"`` (the simulator's shaped reward, ``gym.make(id,
+        reward="dense")``) for every algorithm's env and the demos / dataset it learns from
     :param score_refs: ``(ref_min_score, ref_max_score)`` of a task scored by return (a locomotion dataset's
         references): the report's metric is then D4RL's normalised score instead of the success rate
     """
@@ -101,6 +103,7 @@ class RunSpec:
     image_size: int = 0
     frame_stack: int = 1
     score_refs: tuple[float, float] | None = None
+    reward: str = "sparse"
 
     def env_overrides(self) -> dict[str, Any]:
         """The options of ``gym.make`` this grid sets for every algorithm (empty: the task's defaults)."""
@@ -113,6 +116,8 @@ class RunSpec:
             overrides["image_size"] = self.image_size
         if self.frame_stack != 1:
             overrides["frame_stack"] = self.frame_stack
+        if self.reward != "sparse":
+            overrides["reward"] = self.reward
         return overrides
 
     @property
