@@ -7,6 +7,7 @@ from sb3_c2f.arsq import ARSQ
 from sb3_c2f.common.buffers import DemoDictReplayBuffer, DemoReplayBuffer
 from sb3_c2f.common.demos import load_episodes, save_episodes
 from sb3_c2f.common.loss_guard import NonFiniteLossError
+from sb3_c2f.common.sim_faults import SimFaultCounter
 from sb3_c2f.common.wrappers import DemoActionScaling
 from sb3_c2f.cqn import CQN
 from sb3_c2f.version import __version__
@@ -18,6 +19,7 @@ __all__ = [
     "DemoDictReplayBuffer",
     "DemoReplayBuffer",
     "NonFiniteLossError",
+    "SimFaultCounter",
     "__version__",
     "load_episodes",
     "save_episodes",

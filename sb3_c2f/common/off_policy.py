@@ -18,7 +18,7 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.base_class import maybe_make_env
 from stable_baselines3.common.buffers import ReplayBuffer
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, ConvertCallback
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import configure_logger
@@ -45,6 +45,7 @@ from sb3_c2f.common.networks import augment_observations
 from sb3_c2f.common.persistence import SafeSaving, env_id_of, is_loading
 from sb3_c2f.common.policies import C2FPolicy, check_policy_space
 from sb3_c2f.common.precision import check_mixed_precision, use_bf16
+from sb3_c2f.common.sim_faults import SimFaultCounter
 from sb3_c2f.common.utils import (
     CHECK_FINITE_MODES,
     check_choice,
@@ -547,18 +548,8 @@ class C2FOffPolicyAlgorithm(SafeSaving):
         return q.cpu().numpy().reshape(-1)
 
     # --- simulator faults -------------------------------------------------------------------------
-    def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
-        super()._update_info_buffer(infos, dones)
-        faults = [info["sim_error"] for info in infos if info.get("sim_error")]
-        if faults:
-            # The env truncated each of these episodes (c2f_envs); the count goes to the logger.
-            self.n_sim_errors += len(faults)
-            self.logger.record("rollout/sim_errors", self.n_sim_errors)
-            if self.verbose >= 1:
-                for fault in faults:
-                    print(f"Simulator fault at step {self.num_timesteps} (episode truncated): {fault}")
-
-    def dump_logs(self) -> None:
-        if getattr(self, "n_sim_errors", 0):  # runs without faults keep their usual log columns
-            self.logger.record("rollout/sim_errors", self.n_sim_errors)
-        super().dump_logs()
+    def _init_callback(self, callback: MaybeCallback, progress_bar: bool = False) -> BaseCallback:
+        # Every learn() carries a SimFaultCounter beside the user's callbacks (model.n_sim_errors).
+        given = [] if callback is None else list(callback) if isinstance(callback, list) else [callback]
+        wrapped = [c if isinstance(c, BaseCallback) else ConvertCallback(c) for c in given]
+        return super()._init_callback([*wrapped, SimFaultCounter()], progress_bar)

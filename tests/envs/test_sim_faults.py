@@ -171,3 +171,23 @@ def test_learning_survives_sim_faults_and_counts_them(tmp_path):
     column = lines[0].split(",").index("rollout/sim_errors")
     logged = [int(float(row.split(",")[column])) for row in lines[1:] if row.split(",")[column]]
     assert max(logged) == len(at)
+
+
+def test_an_sb3_algorithm_counts_faults_with_the_callback_and_cqn_keeps_the_users_callbacks(tmp_path):
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.callbacks import CheckpointCallback
+
+    import c2f_envs  # noqa: F401  (registers the C2F ids: this test makes an env before any C2F algorithm)
+    from sb3_c2f import SimFaultCounter
+
+    env = InjectFaults(gym.make("C2F/MW-drawer-open-v3"), {5, 12})
+    sac = SAC("MlpPolicy", env, learning_starts=100, policy_kwargs={"net_arch": [16]}, seed=0)
+    sac.learn(20, callback=SimFaultCounter())
+    assert sac.n_sim_errors == 2 == env.injected  # type: ignore[attr-defined]
+    env = InjectFaults(gym.make("C2F/MW-drawer-open-v3"), {7})
+    cqn = CQN("MlpPolicy", env, learning_starts=100, buffer_size=100, policy_kwargs={"net_arch": [16]}, seed=0)
+    steps: list[int] = []
+    cqn.learn(10, callback=[lambda _locals, _globals: steps.append(1) is None, CheckpointCallback(5, str(tmp_path))])
+    assert cqn.n_sim_errors == 1 and len(steps) == 10 and sorted(p.name for p in tmp_path.glob("*.zip")) == [
+        "rl_model_10_steps.zip", "rl_model_5_steps.zip"
+    ]  # fmt: skip
