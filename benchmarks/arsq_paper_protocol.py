@@ -3,8 +3,9 @@
 The protocol, as the paper runs it (Liu et al. 2025, Sec. 5.1 and appendix; the authors' ``d4rl`` configs):
 
 - Data: ``medium``, ``medium-replay`` and ``medium-expert`` of Gymnasium's ``Hopper-v5`` and ``HalfCheetah-v5``
-  (``--walker`` adds ``Walker2d-v5``), made by D4RL's recipe from one SB3 SAC run per task
-  (:mod:`c2f_envs.datasets.locomotion`; D4RL itself cannot be downloaded here). Every episode is BC data
+  (``--walker`` adds ``Walker2d-v5``), made by D4RL's recipe from one SB3 SAC run per task of
+  ``--reference-steps`` env steps (:mod:`c2f_envs.datasets.locomotion`, trained first where missing, resumable;
+  D4RL itself cannot be downloaded here). Every episode is BC data
   (``--bc-data all``: the authors' ``demo_ratio: 100``), the rewards are Gymnasium's dense ones.
 - Methods: ``arsq``, ``cqn`` and ``bc`` with the per-dataset settings of ``zoo_configs/d4rl/<dataset>/`` (bins,
   BC weights, temperature, Bellman weight 1.0, CQN with 1-step returns; BC trained offline only).
@@ -16,9 +17,8 @@ The protocol, as the paper runs it (Liu et al. 2025, Sec. 5.1 and appendix; the 
 
 Usage (from the repository root; every step resumes)::
 
-    python -m c2f_envs.datasets.locomotion --env Hopper-v5 --steps 300000      # once per task: the SAC run
-    python benchmarks/arsq_paper_protocol.py --list                            # the grids and their state
-    python benchmarks/arsq_paper_protocol.py                                   # datasets, grids, summary
+    python benchmarks/arsq_paper_protocol.py --list             # the grids and their state
+    python benchmarks/arsq_paper_protocol.py                    # SAC runs, datasets, grids, summary
     python benchmarks/arsq_paper_protocol.py --summary-only
 
 Each dataset's grid is the benchmark runner's (``<runs>/<dataset>/``: run folders, ``results.md``, figures); the
@@ -45,7 +45,8 @@ QUALITIES = ("medium", "medium-replay", "medium-expert")
 ALGOS = ("arsq", "cqn", "bc")
 #: The paper's headline ratios of ARSQ's score to CQN's (abstract and Sec. 5.1, Fig. 4 and 5).
 PAPER_RATIOS = {"all": 1.62, "bottom30": 2.0}
-DEFAULTS = dict(steps=50_000, eval_every=5_000, eval_episodes=10, dataset_steps=100_000)
+#: ``reference_steps``: the SAC run that makes each task's datasets (trained first where missing; 0: never train).
+DEFAULTS = dict(steps=50_000, eval_every=5_000, eval_episodes=10, dataset_steps=100_000, reference_steps=300_000)
 
 
 def datasets(walker: bool) -> list[str]:
@@ -79,10 +80,18 @@ def ensure_dataset(dataset: str, args: argparse.Namespace) -> str:
     if ds_id in minari.list_local_datasets():
         return ds_id
     reference = Path(args.references) / task_of(dataset)
-    if not (reference / "progress.json").exists():
+    if args.reference_steps:  # the task's SAC run, trained or resumed up to the budget (a no-op once there)
+        import torch as th
+
+        from c2f_envs.datasets.locomotion import train_reference
+
+        th.set_num_threads(args.workers * args.threads)  # the grid's lanes, before the grid uses them
+        print(f"SAC reference: {task_of(dataset)} up to {args.reference_steps:,} steps in {reference} ...", flush=True)
+        train_reference(task_of(dataset), args.reference_steps, reference, verbose=True)
+    elif not (reference / "progress.json").exists():
         raise SystemExit(
-            f"{dataset}: no SAC reference run in {reference}; train it first: "
-            f"python -m c2f_envs.datasets.locomotion --env {task_of(dataset)} --steps 300000"
+            f"{dataset}: no SAC reference run in {reference}; train it first (--reference-steps 300000, or "
+            f"python -m c2f_envs.datasets.locomotion --env {task_of(dataset)} --steps 300000)"
         )
     print(f"dataset: {ds_id} from {reference} ...", flush=True)
     make_dataset(task_of(dataset), quality_of(dataset), n_steps=args.dataset_steps, reference=reference)
@@ -149,9 +158,10 @@ def markdown(summary: dict[str, Any], meta: dict[str, Any]) -> str:
         f"`{meta['command']}` at {meta['commit'][:7]} on {meta['machine']}. Budget: "
         f"{args['steps']:,} online env steps per run (the paper: 500k), evaluations every {args['eval_every']:,} "
         f"steps on {args['eval_episodes']} held-out episodes, seeds {args['seeds']}, datasets of "
-        f"{args['dataset_steps']:,} transitions made locally by D4RL's recipe (medium-replay: the SAC run's buffer "
-        "up to its medium checkpoint). Every episode is BC data; dense rewards; the authors' per-dataset settings "
-        f"(`{args['conf_root']}`). Score: D4RL's normalised score of the last evaluation (100 = the SAC run's best "
+        f"{args['dataset_steps']:,} transitions made locally by D4RL's recipe from SAC runs of "
+        f"{args['reference_steps']:,} steps (medium-replay: the SAC run's buffer up to its medium checkpoint). "
+        f"Every episode is BC data; dense rewards; the authors' per-dataset settings (`{args['conf_root']}`). "
+        "Score: D4RL's normalised score of the last evaluation (100 = the SAC run's best "
         "checkpoint), mean over the seeds every algorithm finished.",
         "",
         f"| grid | pairs | {' | '.join(algos)} | ARSQ - CQN [95% CI] | ARSQ / CQN |",

@@ -182,7 +182,7 @@ def test_paper_protocol_script_makes_the_dataset_runs_its_grid_and_summarises(ru
     algos.write_configs(conf, ["bc"], [TASK], {**tiny, "offline_updates": 5}, source)
     argv = ["--datasets", "hopper-medium", "--bottom30", "", "--algos", "cqn", "bc", "--seeds", "0",
             "--steps", "20", "--eval-every", "10", "--eval-episodes", "1", "--dataset-steps", "60",
-            "--runs", str(tmp_path / "runs"), "--references", str(run.folder.parent),
+            "--runs", str(tmp_path / "runs"), "--references", str(run.folder.parent), "--reference-steps", "0",
             "--conf-root", str(conf.parent), "--results", str(tmp_path / "results"), "--workers", "1"]  # fmt: skip
     assert script.main(argv) == 0
     record = json.loads((tmp_path / "results" / "arsq_paper_protocol.json").read_text())
