@@ -81,6 +81,8 @@ class GridProgress:
             t, rate = int(info["timesteps"]), float(info.get("steps_per_second") or 0.0)
             success = info.get("success")
             latest = "" if success is None else f"{100 * success:.0f}% @ {int(info['success_at']):,}"
+            if "score" in info:  # a run scored by return: D4RL's normalised score
+                latest = f"score {info['score']:.1f} @ {int(info['success_at']):,}"
             eta = (spec.steps - t) / rate if rate > 0 and status == "running" else None
             if status == "running":
                 status = "resumed" if info.get("resumed") else status

@@ -353,12 +353,20 @@ class RunState:
                 "steps": self.spec.steps,
                 "success": None if last is None else last.success_rate,
                 "success_at": None if last is None else last.timesteps,
+                **({} if last is None or self.spec.score_refs is None else {"score": self.score(last.returns)}),
                 "steps_per_second": (t - t0) / max(now - start, 1e-9),
                 "elapsed_seconds": self.clock.elapsed,
                 "resumed": bool(self.resumed),
                 "pid": os.getpid(),
             },
         )
+
+    def score(self, returns: Any) -> float:
+        """D4RL's normalised score of an evaluation's mean return (a run scored by return)."""
+        from c2f_envs.datasets.locomotion import normalized_score
+
+        assert self.spec.score_refs is not None
+        return float(normalized_score(float(returns.mean()), *self.spec.score_refs))
 
     def start_segment(self, t: int) -> None:
         self._segment_start = (t, time.perf_counter())
@@ -492,9 +500,7 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
             **provenance,
         }
         if spec.score_refs is not None:  # D4RL's normalised score (100: the expert reference)
-            from c2f_envs.datasets.locomotion import normalized_score
-
-            result["final_score"] = float(normalized_score(result["final_return"], *spec.score_refs))
+            result["final_score"] = run.score(last.returns)
         if n_offline:
             result["pretrain_updates"] = n_offline
             result["offline_success"] = run.history.points[0].success_rate

@@ -132,6 +132,8 @@ def test_runner_scores_a_locomotion_grid_by_normalised_return(run, tmp_path, mon
         expected = 100 * (result["final_return"] - refs[0]) / (refs[1] - refs[0])
         assert result["final_score"] == pytest.approx(expected)
         assert result["n_demo_episodes"] == len(ds.episodes)  # the whole dataset is BC data
+        progress = read_json(out / algo / "Hopper-v5_1" / "progress.json")  # the live display's source
+        assert progress["score"] == pytest.approx(result["final_score"])
     text = (out / "results.md").read_text()
     assert "final normalised score [95% CI]" in text and "final success" not in text
     rows = list(csv.DictReader((out / "results.csv").open()))
