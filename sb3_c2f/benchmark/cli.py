@@ -52,7 +52,13 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="sb3-c2f-benchmark", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    p.add_argument("--tasks", nargs="+", default=list(DEFAULT_TASKS), help="C2F/* env ids")
+    p.add_argument(
+        "--tasks",
+        nargs="+",
+        default=list(DEFAULT_TASKS),
+        help="C2F/* env ids (tasks with scripted demos), or Hopper-v5, HalfCheetah-v5, Walker2d-v5 with "
+        "--dataset minari:<id> (scored by D4RL's normalised score)",
+    )
     p.add_argument("--algos", nargs="+", default=list(DEFAULT_ALGOS), help=f"any of {', '.join(ALGOS)}")
     p.add_argument("--seeds", nargs="+", type=int, default=list(DEFAULT_SEEDS))
     p.add_argument("--steps", type=int, default=DEFAULT_STEPS, help="env-step budget of every run")
