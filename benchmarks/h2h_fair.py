@@ -180,7 +180,7 @@ def claims(runs: Sequence[Any]) -> list[dict[str, Any]]:
     """Per task, CQN's final success against ``bc`` and against the strongest fair baseline (of
     :data:`FAIR_BASELINES`, the highest mean final success over its finished seeds): the means and the paired
     difference with its Student-t 95% interval. The verdict says ``ahead`` or ``behind`` only where that interval
-    excludes 0; the rule is fixed before the numbers, whatever they show.
+    excludes 0: one rule for every task and comparison, whatever the numbers show.
 
     :param runs: the runner's :class:`~sb3_c2f.benchmark.report.RunData` of the grid
     """
