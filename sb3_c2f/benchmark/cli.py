@@ -129,6 +129,7 @@ def check_tasks(tasks: Sequence[str], dataset: str | None = None) -> None:
     """Refuse tasks without scripted demos, unless they are Gymnasium locomotion tasks given a Minari dataset
     (``--dataset minari:<id>``: the D4RL-style datasets of :func:`c2f_envs.make_dataset`)."""
     import c2f_envs
+    from c2f_envs.datasets import default_dataset_id
     from c2f_envs.datasets.locomotion import LOCOMOTION_TASKS
     from c2f_envs.registration import planner_entry_point, toy_tasks_with_demos
 
@@ -136,7 +137,7 @@ def check_tasks(tasks: Sequence[str], dataset: str | None = None) -> None:
     if locomotion and not (dataset or "").startswith("minari:"):
         raise _fail(
             f"{locomotion[0]} has no scripted demos: give it a dataset, e.g. --dataset "
-            f"minari:c2f/{locomotion[0].split('-')[0].lower()}/medium-v0 (c2f_envs.make_dataset)"
+            f"minari:{default_dataset_id(locomotion[0], 'medium')} (c2f_envs.make_dataset)"
         )
     unknown = [t for t in tasks if planner_entry_point(t) is None and t not in LOCOMOTION_TASKS]
     if unknown:
