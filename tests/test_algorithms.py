@@ -67,7 +67,7 @@ def test_save_load_identical_predictions(algo, tmp_path):
     assert not list(tmp_path.glob("*.tmp"))
     loaded = algo.load(tmp_path / "model", env=env)
     np.testing.assert_allclose(loaded.predict(obs, deterministic=True)[0], before)
-    np.testing.assert_allclose(loaded.q_value(obs, before), q_before, rtol=1e-6)
+    np.testing.assert_allclose(loaded.q_value(obs, before), q_before, rtol=1e-6, atol=1e-7)
     loaded.learn(10, reset_num_timesteps=False)
     # Policy-only round trip.
     model.policy.save(tmp_path / "policy.pth")

@@ -104,7 +104,9 @@ def test_q_value_is_v_plus_sum_of_advantages():
         th.testing.assert_close(policy.q_values(obs, actions), expected)
         th.testing.assert_close(policy.q_value(obs, actions), expected.min(0).values)
     # The algorithm-level q_value takes env units: FineReach's bounds are [-1, 1].
-    np.testing.assert_allclose(model.q_value(obs.numpy(), actions.numpy()), expected.min(0).values.numpy(), rtol=1e-5)
+    np.testing.assert_allclose(
+        model.q_value(obs.numpy(), actions.numpy()), expected.min(0).values.numpy(), rtol=1e-5, atol=1e-6
+    )
 
 
 @pytest.mark.parametrize(

@@ -142,7 +142,8 @@ def test_q_value_is_mean_over_dims_of_finest_expected_q():
         idx = policy.c2f.encode(th.as_tensor(actions))
         probs = F.softmax(gather_bins(policy.logits(feats, idx), idx), dim=-1)[:, -1]  # [N, D, atoms]
         expected = (probs * policy.support).sum(-1).mean(-1).numpy()
-    np.testing.assert_allclose(model.q_value(obs, actions), expected, rtol=1e-5)
+    # atol: an entry near 0 differs by float32 summation order alone (CI saw 3e-8 on -2.8e-4)
+    np.testing.assert_allclose(model.q_value(obs, actions), expected, rtol=1e-5, atol=1e-6)
 
 
 def test_bc_loss_zero_without_demo_rows_and_positive_with():
