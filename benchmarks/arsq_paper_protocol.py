@@ -20,6 +20,7 @@ Usage (from the repository root; every step resumes)::
     python benchmarks/arsq_paper_protocol.py --list             # the grids and their state
     python benchmarks/arsq_paper_protocol.py                    # SAC runs, datasets, grids, summary
     python benchmarks/arsq_paper_protocol.py --summary-only
+    python benchmarks/arsq_paper_protocol.py --data-only --workers 1   # SAC runs and datasets only, one lane
 
 Each dataset's grid is the benchmark runner's (``<runs>/<dataset>/``: run folders, ``results.md``, figures); the
 summary goes to ``benchmarks/results/arsq_paper_protocol.{json,md}``. Run the grids from a git worktree pinned at
@@ -201,6 +202,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--results", default=str(RESULTS), help="where arsq_paper_protocol.{json,md} go")
     p.add_argument("--list", action="store_true", help="print the grids and their state, run nothing")
     p.add_argument("--summary-only", action="store_true", help="summarise the grids' finished runs only")
+    p.add_argument(
+        "--data-only", action="store_true", help="train the SAC runs and make the datasets, run no grid (one lane)"
+    )
     return p
 
 
@@ -220,9 +224,13 @@ def main(argv: list[str] | None = None) -> int:
 
         for name, dataset, source in grids(args):
             ensure_dataset(dataset, args)
+            if args.data_only:
+                continue
             code = benchmark_main(runner_argv(args, name, dataset, source))
             if code:
                 print(f"{name}: the runner exited with {code}", file=sys.stderr)
+    if args.data_only:
+        return 0
     summary = summarise(args)
     meta = run_meta(args, machine=machine())
     record = {"meta": meta, **summary}
