@@ -21,6 +21,7 @@ Usage (from the repository root; every step resumes)::
     python benchmarks/arsq_paper_protocol.py                    # SAC runs, datasets, grids, summary
     python benchmarks/arsq_paper_protocol.py --summary-only
     python benchmarks/arsq_paper_protocol.py --data-only --workers 1   # SAC runs and datasets only, one lane
+    python benchmarks/arsq_paper_protocol.py --estimate 20             # ms per update, the grids' lane-hours
 
 Each dataset's grid is the benchmark runner's (``<runs>/<dataset>/``: run folders, ``results.md``, figures); the
 summary goes to ``benchmarks/results/arsq_paper_protocol.{json,md}``. Run the grids from a git worktree pinned at
@@ -146,6 +147,49 @@ def summarise(args: argparse.Namespace) -> dict[str, Any]:
     return summary
 
 
+def estimate(args: argparse.Namespace, n_updates: int) -> dict[str, Any]:
+    """Seconds per gradient update of each RL algorithm at each dataset's config (the median of three timings of
+    ``n_updates`` updates on random-action episodes as BC data) and the lane-hours of the grids at ``--steps``:
+    the configs update once per env step, so a run costs about ``steps`` updates (evaluations not counted)."""
+    import time
+
+    import gymnasium as gym
+    import numpy as np
+    import torch as th
+
+    from c2f_envs.datasets.locomotion import locomotion_episodes
+    from sb3_c2f.benchmark import algos
+
+    th.set_num_threads(args.threads)
+    per_update: dict[str, dict[str, float]] = {}
+    for dataset in sorted({d for _, d, _ in grids(args)}):
+        task = task_of(dataset)
+        demos = locomotion_episodes(task, "random", 2_000, reference=None)  # type: ignore[arg-type]
+        per_update[dataset] = {}
+        for algo in (a for a in args.algos if a != "bc"):
+            env = gym.make(task)
+            hyperparams = algos.load_hyperparams(algo, task, Path(args.conf_root) / dataset)
+            model = algos.build_model(algo, env, hyperparams, demos, seed=0, budget=2_000, bc_data="all")
+            algos.pretrain(model, 5)  # warm-up: allocations, the first optimizer step
+            times = []
+            for _ in range(3):
+                start = time.perf_counter()
+                algos.pretrain(model, n_updates)
+                times.append((time.perf_counter() - start) / n_updates)
+            per_update[dataset][algo] = float(np.median(times))
+            env.close()
+            print(f"{dataset} {algo}: {1000 * per_update[dataset][algo]:.0f} ms per update", flush=True)
+    lane_hours = {
+        name: sum(per_update[dataset].values()) * args.steps * len(args.seeds) / 3600
+        for name, dataset, _ in grids(args)
+    }
+    return {
+        "seconds_per_update": per_update,
+        "lane_hours_at_steps": lane_hours,
+        "total_lane_hours": sum(lane_hours.values()),
+    }
+
+
 def _cell(value: float | None) -> str:
     return "-" if value is None else f"{value:.1f}"
 
@@ -203,6 +247,13 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--list", action="store_true", help="print the grids and their state, run nothing")
     p.add_argument("--summary-only", action="store_true", help="summarise the grids' finished runs only")
     p.add_argument(
+        "--estimate",
+        type=int,
+        default=0,
+        metavar="N",
+        help="time N updates of each RL algorithm per dataset config, print the grids' lane-hours, run nothing",
+    )
+    p.add_argument(
         "--data-only", action="store_true", help="train the SAC runs and make the datasets, run no grid (one lane)"
     )
     return p
@@ -218,6 +269,14 @@ def main(argv: list[str] | None = None) -> int:
             folder = Path(args.runs) / name
             done = len(list(folder.glob("*/*/run.json"))) if folder.exists() else 0
             print(f"{name}: {source}, {len(args.algos) * len(args.seeds)} runs, {done} started or finished")
+        return 0
+    if args.estimate:
+        cost = estimate(args, args.estimate)
+        write_json(Path(args.results) / "arsq_protocol_cost.json", {"meta": run_meta(args, machine=machine()), **cost})
+        for name, hours in cost["lane_hours_at_steps"].items():
+            print(f"{name}: {hours:.1f} lane-hours at {args.steps:,} steps x {len(args.seeds)} seeds")
+        print(f"all grids: {cost['total_lane_hours']:.1f} lane-hours ({args.workers} lanes: "
+              f"{cost['total_lane_hours'] / args.workers:.1f} h)")  # fmt: skip
         return 0
     if not args.summary_only:
         from sb3_c2f.benchmark import main as benchmark_main

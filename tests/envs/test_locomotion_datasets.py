@@ -165,6 +165,32 @@ def test_paper_protocol_script_builds_one_runner_grid_per_dataset():
     assert len(script.grids(script.parser().parse_args(["--walker", "--bottom30", ""]))) == 9
 
 
+def test_paper_protocol_estimate_times_each_config_and_sizes_the_grids(tmp_path):
+    """``--estimate N``: seconds per update of each RL algorithm at the dataset's config, the grids'
+    lane-hours from them (updates = env steps, times seeds), and no grid run."""
+    import json
+
+    from conftest import load_benchmark_script
+
+    from sb3_c2f.benchmark import algos
+
+    script = load_benchmark_script("arsq_paper_protocol")
+    source = script.ROOT / "zoo_configs" / "d4rl" / "hopper-medium"
+    conf = tmp_path / "conf" / "hopper-medium"
+    tiny = {"policy_kwargs": "dict(net_arch=[16])", "batch_size": 8, "demo_batch_size": 8}
+    algos.write_configs(conf, ["cqn"], [TASK], tiny, source)
+    argv = ["--estimate", "2", "--datasets", "hopper-medium", "--bottom30", "", "--algos", "cqn", "bc",
+            "--steps", "1000", "--seeds", "0", "1", "--conf-root", str(conf.parent), "--runs", str(tmp_path / "runs"),
+            "--results", str(tmp_path)]  # fmt: skip
+    assert script.main(argv) == 0
+    cost = json.loads((tmp_path / "arsq_protocol_cost.json").read_text())
+    per_update = cost["seconds_per_update"]["hopper-medium"]
+    assert list(per_update) == ["cqn"] and per_update["cqn"] > 0  # bc trains offline: not an RL update
+    assert cost["lane_hours_at_steps"] == {"hopper-medium": pytest.approx(per_update["cqn"] * 1000 * 2 / 3600)}
+    assert cost["total_lane_hours"] == pytest.approx(cost["lane_hours_at_steps"]["hopper-medium"])
+    assert not (tmp_path / "runs").exists()
+
+
 @pytest.mark.slow
 def test_paper_protocol_script_makes_the_dataset_runs_its_grid_and_summarises(run, tmp_path, monkeypatch):
     """benchmarks/arsq_paper_protocol.py end to end at a tiny size: the dataset from the SAC run, the runner's
