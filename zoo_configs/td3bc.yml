@@ -1,13 +1,16 @@
 # rl-zoo3-format hyperparameters of TD3+BC (sb3_c2f.baselines.TD3BC; Fujimoto and Gu 2021): TD3 whose actor loss
 # adds the MSE to the demo actions on the demo rows of each batch, with the Q term scaled by alpha / mean|Q|
-# (alpha 2.5, the paper's). Everything else is zoo_configs/td3.yml's, entry by entry: the benchmark runner gives
-# it the scripted demos through sb3_c2f.DemoReplayBuffer (50/50 batches; the demo rows
-# carry is_demo, which the BC term reads), demo action scaling on the Meta-World and robosuite tasks.
+# (alpha 2.5). The paper's values (sfujim/TD3_BC): lr 3e-4 for actor and critic, batch 256, tau 0.005, target
+# policy noise 0.2 clipped at 0.5, an actor step every 2 critic steps (SB3's TD3 defaults for the last three).
+# Online additions: exploration noise N(0, 0.1) as zoo_configs/td3.yml; no state normalisation (the paper
+# normalises by the offline dataset's statistics, which 10 demos and a growing buffer do not have). The benchmark
+# runner gives it the scripted demos through sb3_c2f.DemoReplayBuffer (50/50 batches; the demo rows carry
+# is_demo, which the BC term reads), demo action scaling on the Meta-World and robosuite tasks.
 default: &default
   policy: "MlpPolicy"
   n_timesteps: !!float 2e4
   learning_starts: 0
-  learning_rate: !!float 1e-3
+  learning_rate: !!float 3e-4
   buffer_size: 1000000
   batch_size: 256
   tau: 0.005
