@@ -29,7 +29,7 @@ test-all: $(STAMP)
 	$(PY) -m pytest -q
 
 lint: $(STAMP)
-	$(PY) -m ruff check sb3_c2f c2f_envs c2f_episodes tests benchmarks
+	$(PY) -m ruff check .
 	$(PY) -m mypy sb3_c2f c2f_envs c2f_episodes
 
 ## The docs site (Sphinx: the guides, the notebooks with their outputs, the API reference) in docs/_build/html,

@@ -8,6 +8,9 @@ installed as the package ``sb3_c2f.zoo_configs`` so that a non-editable install 
 from setuptools import find_packages, setup
 
 setup(
-    packages=[*find_packages(include=["sb3_c2f", "sb3_c2f.*", "c2f_envs", "c2f_envs.*", "c2f_episodes"]), "sb3_c2f.zoo_configs"],
+    packages=[
+        *find_packages(include=["sb3_c2f", "sb3_c2f.*", "c2f_envs", "c2f_envs.*", "c2f_episodes"]),
+        "sb3_c2f.zoo_configs",
+    ],
     package_dir={"sb3_c2f.zoo_configs": "zoo_configs"},
 )
