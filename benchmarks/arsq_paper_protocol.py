@@ -22,6 +22,7 @@ Usage (from the repository root; every step resumes)::
     python benchmarks/arsq_paper_protocol.py --summary-only
     python benchmarks/arsq_paper_protocol.py --data-only --workers 1   # SAC runs and datasets only, one lane
     python benchmarks/arsq_paper_protocol.py --estimate 20             # ms per update, the grids' lane-hours
+    python benchmarks/arsq_paper_protocol.py --describe                # results/locomotion_datasets.{json,md}
 
 Each dataset's grid is the benchmark runner's (``<runs>/<dataset>/``: run folders, ``results.md``, figures); the
 summary goes to ``benchmarks/results/arsq_paper_protocol.{json,md}``. Run the grids from a git worktree pinned at
@@ -190,6 +191,68 @@ def estimate(args: argparse.Namespace, n_updates: int) -> dict[str, Any]:
     }
 
 
+def describe(args: argparse.Namespace) -> dict[str, Any]:
+    """What each dataset of the grids made so far holds (episodes, transitions, returns, D4RL's normalised score on
+    its stored references) and the SAC run it came from (random return, medium and expert checkpoints)."""
+    import minari
+    import numpy as np
+
+    from c2f_envs.datasets import locomotion
+    from sb3_c2f.common.demos import load_minari
+
+    local = set(minari.list_local_datasets())
+    out: dict[str, Any] = {"datasets": {}, "reference_runs": {}}
+    for dataset in sorted({d for _, d, _ in grids(args)}):
+        ds_id = dataset_id(dataset)
+        if ds_id not in local:
+            continue
+        episodes = load_minari(ds_id)
+        returns = np.array([float(np.sum(ep["rewards"])) for ep in episodes])
+        refs = locomotion.dataset_references(ds_id)
+        out["datasets"][dataset] = {
+            "id": ds_id, "episodes": len(episodes), "transitions": int(sum(len(ep["actions"]) for ep in episodes)),
+            "return_mean": float(returns.mean()), "return_min": float(returns.min()),
+            "return_max": float(returns.max()), "references": list(refs),
+            "normalised_score": float(locomotion.normalized_score(returns, *refs).mean()),
+        }  # fmt: skip
+        folder = Path(args.references) / task_of(dataset)
+        if task_of(dataset) not in out["reference_runs"] and (folder / "progress.json").exists():
+            run = locomotion.ReferenceRun.read(folder)
+            out["reference_runs"][task_of(dataset)] = {
+                "steps": run.steps, "random_return": run.random_return, "expert_step": run.expert_step,
+                "expert_return": run.expert_return, "medium_step": run.medium_step,
+                "evaluations": [list(e) for e in run.evaluations],
+            }  # fmt: skip
+    return out
+
+
+def describe_markdown(record: dict[str, Any]) -> str:
+    lines = [
+        "# The locomotion datasets made so far (issue 24)",
+        "",
+        f"`{record['meta']['command']}` at {record['meta']['commit'][:7]}.",
+        "",
+        "| dataset | episodes | transitions | mean return (min, max) | normalised score |",
+        "|---|---|---|---|---|",
+    ]
+    for d in record["datasets"].values():
+        lines.append(
+            f"| `{d['id']}` | {d['episodes']:,} | {d['transitions']:,} | {d['return_mean']:,.0f} "
+            f"({d['return_min']:,.0f}, {d['return_max']:,.0f}) | {d['normalised_score']:.1f} |"
+        )
+    lines += [
+        "",
+        "| SAC run | steps | random return | medium checkpoint | expert checkpoint (return) |",
+        "|---|---|---|---|---|",
+    ]
+    for task, r in record["reference_runs"].items():
+        lines.append(
+            f"| {task} | {r['steps']:,} | {r['random_return']:.1f} | {r['medium_step']:,} | "
+            f"{r['expert_step']:,} ({r['expert_return']:,.1f}) |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def _cell(value: float | None) -> str:
     return "-" if value is None else f"{value:.1f}"
 
@@ -254,6 +317,9 @@ def parser() -> argparse.ArgumentParser:
         help="time N updates of each RL algorithm per dataset config, print the grids' lane-hours, run nothing",
     )
     p.add_argument(
+        "--describe", action="store_true", help="write locomotion_datasets.{json,md} of the datasets made so far only"
+    )
+    p.add_argument(
         "--data-only", action="store_true", help="train the SAC runs and make the datasets, run no grid (one lane)"
     )
     return p
@@ -278,7 +344,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"all grids: {cost['total_lane_hours']:.1f} lane-hours ({args.workers} lanes: "
               f"{cost['total_lane_hours'] / args.workers:.1f} h)")  # fmt: skip
         return 0
-    if not args.summary_only:
+    if not (args.summary_only or args.describe):
         from sb3_c2f.benchmark import main as benchmark_main
 
         for name, dataset, source in grids(args):
@@ -288,7 +354,11 @@ def main(argv: list[str] | None = None) -> int:
             code = benchmark_main(runner_argv(args, name, dataset, source))
             if code:
                 print(f"{name}: the runner exited with {code}", file=sys.stderr)
-    if args.data_only:
+    if args.data_only or args.describe:
+        record = {"meta": run_meta(args, machine=machine()), **describe(args)}
+        write_json(Path(args.results) / "locomotion_datasets.json", record)
+        (Path(args.results) / "locomotion_datasets.md").write_text(describe_markdown(record))
+        print(describe_markdown(record))
         return 0
     summary = summarise(args)
     meta = run_meta(args, machine=machine())

@@ -191,6 +191,27 @@ def test_paper_protocol_estimate_times_each_config_and_sizes_the_grids(tmp_path)
     assert not (tmp_path / "runs").exists()
 
 
+def test_paper_protocol_describe_lists_the_datasets_made_and_their_sac_run(run, tmp_path, monkeypatch):
+    """``--describe``: each dataset made so far with its size, returns and normalised score, the SAC run's
+    checkpoints; datasets not made yet are left out."""
+    from conftest import load_benchmark_script
+
+    script = load_benchmark_script("arsq_paper_protocol")
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    ds = make_dataset(TASK, "medium", n_steps=60, reference=run.folder)
+    argv = ["--describe", "--datasets", "hopper-medium", "hopper-medium-expert", "--bottom30", "",
+            "--references", str(run.folder.parent), "--results", str(tmp_path)]  # fmt: skip
+    assert script.main(argv) == 0
+    record = json.loads((tmp_path / "locomotion_datasets.json").read_text())
+    assert list(record["datasets"]) == ["hopper-medium"]
+    made = record["datasets"]["hopper-medium"]
+    assert (made["id"], made["episodes"], made["transitions"]) == (ds.dataset_id, len(ds.episodes), 60)
+    assert made["normalised_score"] == pytest.approx(ds.normalized_score)
+    sac = record["reference_runs"][TASK]
+    assert (sac["medium_step"], sac["expert_step"]) == (run.medium_step, run.expert_step)
+    assert "| `c2f/hopper/medium-v0` |" in (tmp_path / "locomotion_datasets.md").read_text()
+
+
 @pytest.mark.slow
 def test_paper_protocol_script_makes_the_dataset_runs_its_grid_and_summarises(run, tmp_path, monkeypatch):
     """benchmarks/arsq_paper_protocol.py end to end at a tiny size: the dataset from the SAC run, the runner's
