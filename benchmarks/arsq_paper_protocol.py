@@ -195,9 +195,8 @@ def describe(args: argparse.Namespace) -> dict[str, Any]:
     """What each dataset of the grids made so far holds (episodes, transitions, returns, D4RL's normalised score on
     its stored references) and the SAC run it came from (random return, medium and expert checkpoints)."""
     import minari
-    import numpy as np
 
-    from c2f_envs.datasets import locomotion
+    from c2f_envs.datasets import GradedDataset, episode_return, locomotion
     from sb3_c2f.common.demos import load_minari
 
     local = set(minari.list_local_datasets())
@@ -206,14 +205,14 @@ def describe(args: argparse.Namespace) -> dict[str, Any]:
         ds_id = dataset_id(dataset)
         if ds_id not in local:
             continue
-        episodes = load_minari(ds_id)
-        returns = np.array([float(np.sum(ep["rewards"])) for ep in episodes])
         refs = locomotion.dataset_references(ds_id)
+        ds = GradedDataset(ds_id, None, task_of(dataset), quality_of(dataset), load_minari(ds_id), refs)
+        returns = [episode_return(ep) for ep in ds.episodes]
         out["datasets"][dataset] = {
-            "id": ds_id, "episodes": len(episodes), "transitions": int(sum(len(ep["actions"]) for ep in episodes)),
-            "return_mean": float(returns.mean()), "return_min": float(returns.min()),
-            "return_max": float(returns.max()), "references": list(refs),
-            "normalised_score": float(locomotion.normalized_score(returns, *refs).mean()),
+            "id": ds_id, "episodes": len(ds.episodes),
+            "transitions": int(sum(len(ep["actions"]) for ep in ds.episodes)), "return_mean": ds.mean_return,
+            "return_min": min(returns), "return_max": max(returns),
+            "references": list(refs), "normalised_score": ds.normalized_score,
         }  # fmt: skip
         folder = Path(args.references) / task_of(dataset)
         if task_of(dataset) not in out["reference_runs"] and (folder / "progress.json").exists():
