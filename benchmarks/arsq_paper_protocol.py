@@ -13,7 +13,11 @@ The protocol, as the paper runs it (Liu et al. 2025, Sec. 5.1 and appendix; the 
   reports convergence after 25k-50k), evaluated every ``--eval-every`` steps on ``--eval-episodes`` held-out
   episodes; the score is D4RL's normalised score (100 = the SAC run's best checkpoint, 0 = random actions).
 - The bottom-30% study (the paper's Fig. 5): ``--bottom30 <dataset>`` adds a grid whose BC data are the dataset's
-  bottom 30% of episodes by return (``minari:<id>?select=bottom30``).
+  bottom 30% of episodes by return (``minari:<id>?select=bottom30``), run after its task's other grids.
+- Budget (a CPU one, decided in issue 24; ``docs/datasets.md``): 10,000 env steps per run, the paper's batch and
+  networks. Order: every dataset is made first, then the runs go in seed tiers (seed 0 of every grid in one pool
+  of ``--workers`` lanes, then seed 1), so that a grid stopped early has one seed of everything; each grid's
+  reports are written at the end over all its finished runs.
 
 Usage (from the repository root; every step resumes)::
 
@@ -49,7 +53,7 @@ ALGOS = ("arsq", "cqn", "bc")
 #: The paper's headline ratios of ARSQ's score to CQN's (abstract and Sec. 5.1, Fig. 4 and 5).
 PAPER_RATIOS = {"all": 1.62, "bottom30": 2.0}
 #: ``reference_steps``: the SAC run that makes each task's datasets (trained first where missing; 0: never train).
-DEFAULTS = dict(steps=50_000, eval_every=5_000, eval_episodes=10, dataset_steps=100_000, reference_steps=300_000)
+DEFAULTS = dict(steps=10_000, eval_every=2_000, eval_episodes=10, dataset_steps=100_000, reference_steps=300_000)
 
 
 def datasets(walker: bool) -> list[str]:
@@ -105,12 +109,17 @@ def grids(args: argparse.Namespace) -> list[tuple[str, str, str]]:
     """``(name, dataset, source)`` of every grid: one per dataset, plus the bottom-30% grid if asked."""
     out = [(d, d, f"minari:{dataset_id(d)}") for d in (args.datasets or datasets(args.walker))]
     if args.bottom30:
-        out.append((f"{args.bottom30}-bottom30", args.bottom30, f"minari:{dataset_id(args.bottom30)}?select=bottom30"))
+        task = task_of(args.bottom30)
+        after = max((i for i, (_, d, _) in enumerate(out) if task_of(d) == task), default=len(out) - 1)
+        extra = (f"{args.bottom30}-bottom30", args.bottom30, f"minari:{dataset_id(args.bottom30)}?select=bottom30")
+        out.insert(after + 1, extra)  # beside its task's grids: the cheap Hopper runs come first
     return out
 
 
-def runner_argv(args: argparse.Namespace, name: str, dataset: str, source: str) -> list[str]:
-    """The ``python -m sb3_c2f.benchmark`` command line of one grid."""
+def runner_argv(
+    args: argparse.Namespace, name: str, dataset: str, source: str, seeds: list[int] | None = None
+) -> list[str]:
+    """The ``python -m sb3_c2f.benchmark`` command line of one grid (``seeds``: only these of ``--seeds``)."""
     return [
         "--tasks", task_of(dataset),
         "--algos", *args.algos,
@@ -120,12 +129,28 @@ def runner_argv(args: argparse.Namespace, name: str, dataset: str, source: str) 
         "--steps", str(args.steps),
         "--eval-every", str(args.eval_every),
         "--eval-episodes", str(args.eval_episodes),
-        "--seeds", *map(str, args.seeds),
+        "--seeds", *map(str, args.seeds if seeds is None else seeds),
         "--out", str(Path(args.runs) / name),
         "--workers", str(args.workers),
         "--threads", str(args.threads),
         "--no-progress",
     ]  # fmt: skip
+
+
+def run_tiers(args: argparse.Namespace) -> None:
+    """The grids' runs in seed tiers: seed 0 of every grid in one pool of ``--workers`` lanes (a lane never
+    waits for another grid's long run), then seed 1; then each grid's reports over all its finished runs."""
+    from sb3_c2f.benchmark import cli
+
+    for seed in args.seeds:
+        argvs = [runner_argv(args, name, dataset, source, [seed]) for name, dataset, source in grids(args)]
+        specs = [spec for argv in argvs for spec in cli.build_specs(cli.parser().parse_args(argv))]
+        code = cli.run_grid(specs, cli.parser().parse_args(argvs[0]), Path(args.runs), reports=False)
+        if code:
+            print(f"seed {seed}: some runs failed (their error.txt names why)", file=sys.stderr)
+    for name, _, _ in grids(args):
+        if list((Path(args.runs) / name).glob("*/*/run.json")):
+            cli.main(["--report-only", "--out", str(Path(args.runs) / name)])
 
 
 def summarise(args: argparse.Namespace) -> dict[str, Any]:
@@ -344,15 +369,10 @@ def main(argv: list[str] | None = None) -> int:
               f"{cost['total_lane_hours'] / args.workers:.1f} h)")  # fmt: skip
         return 0
     if not (args.summary_only or args.describe):
-        from sb3_c2f.benchmark import main as benchmark_main
-
-        for name, dataset, source in grids(args):
+        for _, dataset, _ in grids(args):
             ensure_dataset(dataset, args)
-            if args.data_only:
-                continue
-            code = benchmark_main(runner_argv(args, name, dataset, source))
-            if code:
-                print(f"{name}: the runner exited with {code}", file=sys.stderr)
+        if not args.data_only:
+            run_tiers(args)
     if args.data_only or args.describe:
         record = {"meta": run_meta(args, machine=machine()), **describe(args)}
         write_json(Path(args.results) / "locomotion_datasets.json", record)

@@ -187,6 +187,29 @@ def test_rl_zoo3_all_plots_reads_the_grid(tmp_path, tiny_conf):
     assert "C2F-FineReach-v0" in result.stdout and "CQN" in result.stdout and "SAC" in result.stdout
 
 
+def test_progress_names_runs_of_several_grids_by_their_grid_and_keeps_their_states_apart(tmp_path):
+    """One pool may run several grids (``arsq_paper_protocol``'s seed tiers): runs with the same algo, task and
+    seed in two ``out`` folders get their own line and state; a single grid keeps the plain names."""
+    import io
+
+    from rich.console import Console
+
+    from sb3_c2f.benchmark.progress import GridProgress
+
+    a, b = (RunSpec(TASK, "cqn", 0, 10, 10, 1, 10, "d.npz", str(tmp_path / g)) for g in ("medium", "replay"))
+    text = io.StringIO()
+    progress = GridProgress([a, b], console=Console(file=text, width=200), live=False)
+    progress.mark(a, "submitted")
+    progress.set_status(b, "finished", "final normalised score 12.0")
+    assert progress.status == {
+        "medium/cqn/C2F-FineReach-v0_1": "submitted",
+        "replay/cqn/C2F-FineReach-v0_1": "finished",
+    }
+    assert text.getvalue() == "replay/cqn/C2F-FineReach-v0_1: finished final normalised score 12.0\n"
+    assert [row for row in progress.table().columns[0].cells] == list(progress.status)
+    assert GridProgress([a]).label(a) == "cqn/C2F-FineReach-v0_1"
+
+
 def test_scheduler_retries_a_run_whose_worker_died_and_not_one_that_failed_by_itself(tmp_path):
     """Issue 28: a dead worker (the handle raises) means a new attempt, first in the queue, up to ``retries``;
     a run's own failure (a failed result) is reported at once; the other runs go on."""

@@ -381,7 +381,9 @@ def _config_image_size(args: argparse.Namespace) -> int | None:
     return sizes.pop() if sizes else None
 
 
-def run_grid(specs: list[Any], args: argparse.Namespace, out: Path) -> int:
+def run_grid(specs: list[Any], args: argparse.Namespace, out: Path, reports: bool = True) -> int:
+    """Run the unfinished runs of ``specs`` on ``args.workers`` lanes, then (``reports``) write the reports of
+    ``specs`` to ``out``; ``reports=False`` for runs of several grids in one pool, each reported on its own."""
     from sb3_c2f.benchmark.progress import GridProgress
     from sb3_c2f.benchmark.report import write_reports
     from sb3_c2f.benchmark.runner import check_compatible, run_local, run_ray, run_status
@@ -405,9 +407,9 @@ def run_grid(specs: list[Any], args: argparse.Namespace, out: Path) -> int:
     with GridProgress(specs, live=False if args.no_progress else None) as progress:
         for spec in specs:
             if spec not in todo and run_status(spec) == "finished":
-                progress.status[spec.name] = "skipped (finished)"
+                progress.mark(spec, "skipped (finished)")
         for spec in todo:
-            progress.status[spec.name] = "submitted"
+            progress.mark(spec, "submitted")
 
         def on_done(spec: Any, result: dict[str, Any]) -> None:
             if result.get("status") == "finished":
@@ -427,8 +429,8 @@ def run_grid(specs: list[Any], args: argparse.Namespace, out: Path) -> int:
             else:
                 run_local(todo, workers, threads, on_done, progress.refresh)
     # The reports once per call (the bootstrap and the figures cost seconds); --report-only rewrites them at any time.
-    paths = write_reports(out, specs, reps=args.bootstrap_reps)
-    _print_summary(paths)
+    if reports:
+        _print_summary(write_reports(out, specs, reps=args.bootstrap_reps))
     for line in failed:
         print(f"FAILED {line}", file=sys.stderr)
     return 1 if failed else 0

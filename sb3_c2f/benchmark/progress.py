@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from rich.console import Console
@@ -27,7 +28,8 @@ def _eta(seconds: float | None) -> str:
 class GridProgress:
     """Live table of the runs of a grid (a plain line per finished run when not on a terminal).
 
-    :param specs: every run of the grid (skipped ones included)
+    :param specs: every run of the grid (skipped ones included); runs of several grids (``out`` folders) in one
+        pool are shown as ``<out folder>/<algo>/<task>_<seed>``
     :param console: where to draw
     :param live: draw a live table; ``None``: only if the console is a terminal
     """
@@ -35,7 +37,9 @@ class GridProgress:
     def __init__(self, specs: Sequence[RunSpec], console: Console | None = None, live: bool | None = None) -> None:
         self.specs = list(specs)
         self.console = console or Console()
-        self.status: dict[str, str] = {}
+        self.status: dict[str, str] = {}  # by label
+        several = len({Path(s.out) for s in self.specs}) > 1
+        self.labels = {s.run_dir: f"{Path(s.out).name}/{s.name}" if several else s.name for s in self.specs}
         self.use_live = self.console.is_terminal if live is None else live
         self._live: Live | None = None
         self._start = time.perf_counter()
@@ -52,10 +56,18 @@ class GridProgress:
             self._live.update(self.table())
             self._live.__exit__(*exc)
 
+    def label(self, spec: RunSpec) -> str:
+        """The run's name in the display (unique over the specs)."""
+        return self.labels.get(spec.run_dir, spec.name)
+
+    def mark(self, spec: RunSpec, status: str) -> None:
+        """Set a run's status without a line or a redraw (before the pool starts)."""
+        self.status[self.label(spec)] = status
+
     def set_status(self, spec: RunSpec, status: str, note: str = "") -> None:
-        self.status[spec.name] = status
+        self.mark(spec, status)
         if not self.use_live:
-            self.console.print(f"{spec.name}: {status}{' ' + note if note else ''}", highlight=False)
+            self.console.print(f"{self.label(spec)}: {status}{' ' + note if note else ''}", highlight=False)
         self.refresh()
 
     def refresh(self) -> None:
@@ -69,14 +81,15 @@ class GridProgress:
             table.add_column(column, justify="left" if column in ("run", "status") else "right")
         for spec in self.specs:
             path = spec.run_dir / "progress.json"
-            status = self.status.get(spec.name, "queued")
+            name = self.label(spec)
+            status = self.status.get(name, "queued")
             # A progress file from before this command belongs to an earlier attempt.
             fresh = path.exists() and path.stat().st_mtime >= self._start_wall - 1
             info = read_json(path) if fresh else None
             if status == "submitted" and info is not None:
                 status = "running"
             if info is None or status in ("queued", "submitted", "skipped (finished)"):
-                table.add_row(spec.name, status, f"0/{spec.steps:,}" if status == "queued" else "", "", "", "")
+                table.add_row(name, status, f"0/{spec.steps:,}" if status == "queued" else "", "", "", "")
                 continue
             t, rate = int(info["timesteps"]), float(info.get("steps_per_second") or 0.0)
             success = info.get("success")
@@ -86,5 +99,5 @@ class GridProgress:
             eta = (spec.steps - t) / rate if rate > 0 and status == "running" else None
             if status == "running":
                 status = "resumed" if info.get("resumed") else status
-            table.add_row(spec.name, status, f"{t:,}/{spec.steps:,}", latest, f"{rate:.1f}", _eta(eta))
+            table.add_row(name, status, f"{t:,}/{spec.steps:,}", latest, f"{rate:.1f}", _eta(eta))
         return table

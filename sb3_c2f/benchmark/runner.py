@@ -646,7 +646,7 @@ def schedule(
     """
     queue = list(specs)
     running: dict[Any, RunSpec] = {}
-    died: dict[str, int] = {}
+    died: dict[Path, int] = {}  # by run folder: runs of several grids may share a name
     try:
         while queue or running:
             while queue and len(running) < workers:
@@ -657,11 +657,11 @@ def schedule(
                 try:
                     result = result_of(handle)
                 except Exception as exc:  # the worker died (out of memory, killed, its node lost)
-                    died[spec.name] = died.get(spec.name, 0) + 1
-                    if died[spec.name] <= retries:
+                    died[spec.run_dir] = died.get(spec.run_dir, 0) + 1
+                    if died[spec.run_dir] <= retries:
                         queue.insert(0, spec)  # again, first: it resumes from its checkpoint
                         continue
-                    error = f"{type(exc).__name__}: {exc} (its worker died {died[spec.name]} times)"
+                    error = f"{type(exc).__name__}: {exc} (its worker died {died[spec.run_dir]} times)"
                     result = {"status": "failed", "error": error}
                 on_done(spec, result)
             on_tick()

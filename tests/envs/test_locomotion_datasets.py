@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -152,17 +154,65 @@ def test_paper_protocol_script_builds_one_runner_grid_per_dataset():
     script = load_benchmark_script("arsq_paper_protocol")
     args = script.parser().parse_args(["--runs", "r", "--conf-root", "c"])
     names = [name for name, _, _ in script.grids(args)]
-    assert names == [*(f"{t}-{q}" for t in ("hopper", "halfcheetah") for q in script.QUALITIES),
-                     "hopper-medium-replay-bottom30"]  # fmt: skip
-    name, dataset, source = script.grids(args)[-1]
+    hopper, cheetah = ([f"{t}-{q}" for q in script.QUALITIES] for t in ("hopper", "halfcheetah"))
+    assert names == [*hopper, "hopper-medium-replay-bottom30", *cheetah]  # the bottom-30% grid beside its task's
+    name, dataset, source = script.grids(args)[3]
     assert source == "minari:c2f/hopper/medium-replay-v0?select=bottom30"
-    assert script.runner_argv(args, name, dataset, source) == [
+    argv = [
         "--tasks", "Hopper-v5", "--algos", "arsq", "cqn", "bc", "--dataset", source, "--bc-data", "all",
-        "--conf-dir", "c/hopper-medium-replay", "--steps", "50000", "--eval-every", "5000", "--eval-episodes", "10",
+        "--conf-dir", "c/hopper-medium-replay", "--steps", "10000", "--eval-every", "2000", "--eval-episodes", "10",
         "--seeds", "0", "1", "--out", "r/hopper-medium-replay-bottom30", "--workers", "2", "--threads", "1",
         "--no-progress",
     ]  # fmt: skip
+    assert script.runner_argv(args, name, dataset, source) == argv
+    seed_1 = script.runner_argv(args, name, dataset, source, [1])  # one seed tier
+    assert seed_1[seed_1.index("--seeds") : seed_1.index("--out")] == ["--seeds", "1"]
     assert len(script.grids(script.parser().parse_args(["--walker", "--bottom30", ""]))) == 9
+
+
+def test_paper_protocol_makes_every_dataset_first_then_runs_seed_tiers(tmp_path, monkeypatch):
+    """Every dataset is made before any run; then seed 0 of every grid in one pool (one ``run_grid`` call, no
+    report per call), then seed 1; then each grid that has runs gets one report over all of them."""
+    from conftest import load_benchmark_script
+
+    from sb3_c2f.benchmark import cli
+
+    script = load_benchmark_script("arsq_paper_protocol")
+    calls: list[tuple[Any, ...]] = []
+    monkeypatch.setattr(script, "ensure_dataset", lambda dataset, args: calls.append(("data", dataset)))
+
+    def build_specs(args: Any) -> list[tuple[str, str, int]]:
+        return [(Path(args.out).name, algo, seed) for algo in args.algos for seed in args.seeds]
+
+    def run_grid(specs: list[Any], args: Any, out: Path, reports: bool = True) -> int:
+        calls.append(("pool", specs, args.workers, reports))
+        return 0
+
+    def report_only(argv: list[str]) -> int:
+        assert argv[0] == "--report-only"
+        calls.append(("report", Path(argv[argv.index("--out") + 1]).name))
+        return 0
+
+    monkeypatch.setattr(cli, "build_specs", build_specs)
+    monkeypatch.setattr(cli, "run_grid", run_grid)
+    monkeypatch.setattr(cli, "main", report_only)
+    monkeypatch.setattr(script, "summarise", lambda args: {"grids": {}, "pooled": {}})
+    finished = tmp_path / "runs" / "halfcheetah-medium" / "cqn" / "HalfCheetah-v5_1"
+    finished.mkdir(parents=True)
+    (finished / "run.json").write_text("{}")
+    argv = ["--datasets", "hopper-medium", "halfcheetah-medium", "--bottom30", "", "--seeds", "0", "1",
+            "--algos", "cqn", "bc", "--runs", str(tmp_path / "runs"), "--results", str(tmp_path)]  # fmt: skip
+    assert script.main(argv) == 0
+    tier = [(grid, algo) for grid in ("hopper-medium", "halfcheetah-medium") for algo in ("cqn", "bc")]
+    assert calls == [
+        ("data", "hopper-medium"), ("data", "halfcheetah-medium"),
+        ("pool", [(g, a, 0) for g, a in tier], 2, False), ("pool", [(g, a, 1) for g, a in tier], 2, False),
+        ("report", "halfcheetah-medium"),
+    ]  # fmt: skip
+    calls.clear()
+    monkeypatch.setattr(script, "describe", lambda args: {"datasets": {}, "reference_runs": {}})
+    assert script.main([*argv, "--data-only"]) == 0
+    assert calls == [("data", "hopper-medium"), ("data", "halfcheetah-medium")]  # --data-only: no run, no report
 
 
 def test_paper_protocol_estimate_times_each_config_and_sizes_the_grids(tmp_path):
