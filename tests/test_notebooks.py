@@ -1,8 +1,9 @@
 """The notebooks run through a real Jupyter kernel at the smoke budget, and produce their figures and results.
 
-Each notebook is executed with nbclient in a fresh ipykernel of this interpreter (a kernel spec written for
-``sys.executable``, so no other Python's ``python3`` kernel is picked up), with ``C2F_NOTEBOOK_SMOKE=1``, the
-repository as the kernel's working directory and first on ``PYTHONPATH``, and its outputs under ``tmp_path``.
+Each notebook is executed as ``benchmarks/run_notebook.py`` executes the committed ones: nbclient, a fresh
+ipykernel of this interpreter (a kernel spec written for ``sys.executable``, so no other Python's ``python3``
+kernel is picked up), the repository as the kernel's working directory and first on ``PYTHONPATH``; here with
+``C2F_NOTEBOOK_SMOKE=1`` and its outputs under ``tmp_path``.
 Each notebook ends with a cell that prints one JSON line of its key results, which the checks below read.
 
 The executions are end-to-end jobs (a minute or more each on 2 cores) and are marked ``slow`` (``make
@@ -19,7 +20,6 @@ import importlib
 import json
 import os
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -73,36 +73,16 @@ def test_every_name_a_notebook_imports_exists(path, monkeypatch):
     assert imported >= 3, f"{path.name} imports almost nothing: is it parsed?"
 
 
-def _kernel_manager(tmp_path: Path) -> Any:
-    """A kernel manager for an ipykernel of this interpreter (the venv the tests run in)."""
-    from ipykernel.kernelspec import write_kernel_spec
-    from jupyter_client.kernelspec import KernelSpecManager
-    from jupyter_client.manager import AsyncKernelManager
-
-    kernels = tmp_path / "kernels"
-    write_kernel_spec(kernels / "sb3-c2f-test")  # argv: sys.executable -m ipykernel_launcher
-    return AsyncKernelManager(
-        kernel_name="sb3-c2f-test", kernel_spec_manager=KernelSpecManager(kernel_dirs=[str(kernels)])
-    )
-
-
 def execute(path: Path, tmp_path: Path) -> tuple[Any, dict[str, Any], float]:
-    """Run ``path`` at the smoke budget; return the executed notebook, its JSON results and the seconds taken."""
-    nbformat = pytest.importorskip("nbformat")
-    nbclient = pytest.importorskip("nbclient")
-    nb = nbformat.read(path, as_version=4)
-    env = {k: v for k, v in os.environ.items() if k != "MPLBACKEND"}  # keep ipykernel's inline backend
-    env.update(
-        C2F_NOTEBOOK_SMOKE="1",
-        C2F_NOTEBOOK_OUT=str(tmp_path / "runs"),
-        PYTHONPATH=os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]),
-        MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"),
-        OMP_NUM_THREADS=os.environ.get("OMP_NUM_THREADS", "1"),
-    )
-    client = nbclient.NotebookClient(nb, km=_kernel_manager(tmp_path), timeout=600, allow_errors=False)
-    start = time.perf_counter()
-    client.execute(cwd=str(ROOT), env=env)
-    seconds = time.perf_counter() - start
+    """Run ``path`` at the smoke budget (``benchmarks/run_notebook.py``'s kernel and environment); return the
+    executed notebook, its JSON results and the seconds taken."""
+    pytest.importorskip("nbformat")
+    pytest.importorskip("nbclient")
+    from conftest import load_benchmark_script
+
+    runner = load_benchmark_script("run_notebook")
+    threads = int(os.environ.get("OMP_NUM_THREADS", "1"))
+    nb, seconds = runner.execute(path, runner.kernel_env("smoke", tmp_path / "runs", threads), timeout=600)
     stdout = "".join(o.get("text", "") for o in nb.cells[-1].get("outputs", []) if o.get("name") == "stdout")
     lines = [line for line in stdout.splitlines() if line.startswith("{")]
     assert lines, f"{path.name}: its last cell printed no JSON line: {stdout[-500:]!r}"
@@ -134,10 +114,11 @@ def test_quickstart_pixels(kernel_deps, tmp_path):
     print(f"01_quickstart_pixels: {seconds:.0f} s")
     # The camera frame, the demo strip, the success curves and the rollout strip.
     assert images(nb) >= 4
-    assert res["smoke"] is True and res["demos"] == 2
+    assert res["smoke"] is True and res["budget"] == "smoke" and res["demos"] == 2
     assert set(res["final_success"]) == {"CnnPolicy", "MultiInputPolicy"}
     assert all(rate(v) for v in res["final_success"].values())
-    assert res["eval_points"] == 2  # EvalCallback every 20 of 40 steps, successes recorded
+    assert res["eval_points"] == 3  # the step-0 point, then EvalCallback every 20 of 40 steps
+    assert all(list(curve) == ["0", "20", "40"] and all(map(rate, curve.values())) for curve in res["curves"].values())
     assert res["same_actions_after_load"] is True
     assert isinstance(res["rollout"]["success"], bool) and res["rollout"]["steps"] > 0
     assert (tmp_path / "runs" / "01_quickstart_pixels_smoke" / "cqn_pixels_state.zip").exists()
@@ -177,5 +158,35 @@ def test_arsq_suboptimal_data(kernel_deps, tmp_path):
 
 def test_kernel_runs_this_interpreter(kernel_deps, tmp_path):
     """The test kernel is this venv's Python, whatever ``python3`` kernels the machine has registered."""
-    km = _kernel_manager(tmp_path)
+    from conftest import load_benchmark_script
+
+    km = load_benchmark_script("run_notebook").kernel_manager(tmp_path)
     assert km.kernel_spec.argv[0] == sys.executable
+
+
+def test_run_notebook_sets_the_budget_and_replaces_the_notebook_only_when_every_cell_ran(kernel_deps, tmp_path):
+    """``benchmarks/run_notebook.py``: the budget switch the notebooks read, the outputs and the budget saved in
+    the notebook; a cell that fails leaves the notebook as it was (no half-executed file)."""
+    import nbformat
+    from conftest import load_benchmark_script
+
+    runner = load_benchmark_script("run_notebook")
+    assert runner.kernel_env("smoke")["C2F_NOTEBOOK_SMOKE"] == "1"
+    cpu = runner.kernel_env("cpu", tmp_path / "runs", threads=1)
+    assert "C2F_NOTEBOOK_SMOKE" not in cpu and cpu["C2F_NOTEBOOK_BUDGET"] == "cpu"
+    assert (cpu["C2F_NOTEBOOK_OUT"], cpu["OMP_NUM_THREADS"]) == (str(tmp_path / "runs"), "1")
+    path = tmp_path / "tiny.ipynb"
+    cell = 'import os\nprint(os.environ["C2F_NOTEBOOK_BUDGET"], os.environ["OMP_NUM_THREADS"])'
+    nbformat.write(nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(cell)]), path)
+    assert runner.main([str(path), "--budget", "cpu"]) == 0
+    nb = nbformat.read(path, as_version=4)
+    assert nb.cells[0].outputs[0]["text"] == "cpu 1\n"
+    assert nb.metadata["sb3_c2f"]["budget"] == "cpu" and nb.metadata["sb3_c2f"]["seconds"] >= 0
+    nb.cells.append(nbformat.v4.new_code_cell("raise RuntimeError('a failing cell')"))
+    nbformat.write(nb, path)
+    before = path.read_text()
+    with pytest.raises(Exception, match="a failing cell"):
+        runner.main([str(path), "--budget", "cpu"])
+    assert path.read_text() == before and not list(tmp_path.glob(".*.partial"))
+    with pytest.raises(SystemExit, match="no such notebook"):
+        runner.main([str(tmp_path / "missing.ipynb")])
