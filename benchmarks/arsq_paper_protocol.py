@@ -15,9 +15,9 @@ The protocol, as the paper runs it (Liu et al. 2025, Sec. 5.1 and appendix; the 
 - The bottom-30% study (the paper's Fig. 5): ``--bottom30 <dataset>`` adds a grid whose BC data are the dataset's
   bottom 30% of episodes by return (``minari:<id>?select=bottom30``), run after its task's other grids.
 - Budget (a CPU one, decided in issue 24; ``docs/datasets.md``): 10,000 env steps per run, the paper's batch and
-  networks. Order: every dataset is made first, then the runs go in seed tiers (seed 0 of every grid in one pool
-  of ``--workers`` lanes, then seed 1), so that a grid stopped early has one seed of everything; each grid's
-  reports are written at the end over all its finished runs.
+  networks. Order: every dataset is made first, then every run goes into one pool of ``--workers`` lanes in seed
+  tiers (seed 0 of every grid first, then seed 1), so that a grid stopped early has one seed of everything; each
+  grid's reports are written at the end over all its finished runs.
 
 Usage (from the repository root; every step resumes)::
 
@@ -138,16 +138,15 @@ def runner_argv(
 
 
 def run_tiers(args: argparse.Namespace) -> None:
-    """The grids' runs in seed tiers: seed 0 of every grid in one pool of ``--workers`` lanes (a lane never
-    waits for another grid's long run), then seed 1; then each grid's reports over all its finished runs."""
+    """Every grid's runs in one pool of ``--workers`` lanes, submitted in seed tiers (seed 0 of every grid, then
+    seed 1): a lane never waits for another grid's long run or for the end of a tier; then each grid's reports
+    over all its finished runs."""
     from sb3_c2f.benchmark import cli
 
-    for seed in args.seeds:
-        argvs = [runner_argv(args, name, dataset, source, [seed]) for name, dataset, source in grids(args)]
-        specs = [spec for argv in argvs for spec in cli.build_specs(cli.parser().parse_args(argv))]
-        code = cli.run_grid(specs, cli.parser().parse_args(argvs[0]), Path(args.runs), reports=False)
-        if code:
-            print(f"seed {seed}: some runs failed (their error.txt names why)", file=sys.stderr)
+    argvs = [runner_argv(args, *grid, [seed]) for seed in args.seeds for grid in grids(args)]
+    specs = [spec for argv in argvs for spec in cli.build_specs(cli.parser().parse_args(argv))]
+    if cli.run_grid(specs, cli.parser().parse_args(argvs[0]), Path(args.runs), reports=False):
+        print("some runs failed (their run.json and error.txt say why)", file=sys.stderr)
     for name, _, _ in grids(args):
         if list((Path(args.runs) / name).glob("*/*/run.json")):
             cli.main(["--report-only", "--out", str(Path(args.runs) / name)])

@@ -171,8 +171,8 @@ def test_paper_protocol_script_builds_one_runner_grid_per_dataset():
 
 
 def test_paper_protocol_makes_every_dataset_first_then_runs_seed_tiers(tmp_path, monkeypatch):
-    """Every dataset is made before any run; then seed 0 of every grid in one pool (one ``run_grid`` call, no
-    report per call), then seed 1; then each grid that has runs gets one report over all of them."""
+    """Every dataset is made before any run; then one pool (one ``run_grid`` call, no report of its own) with
+    seed 0 of every grid first, then seed 1; then each grid that has runs gets one report over all of them."""
     from conftest import load_benchmark_script
 
     from sb3_c2f.benchmark import cli
@@ -206,7 +206,7 @@ def test_paper_protocol_makes_every_dataset_first_then_runs_seed_tiers(tmp_path,
     tier = [(grid, algo) for grid in ("hopper-medium", "halfcheetah-medium") for algo in ("cqn", "bc")]
     assert calls == [
         ("data", "hopper-medium"), ("data", "halfcheetah-medium"),
-        ("pool", [(g, a, 0) for g, a in tier], 2, False), ("pool", [(g, a, 1) for g, a in tier], 2, False),
+        ("pool", [*((g, a, 0) for g, a in tier), *((g, a, 1) for g, a in tier)], 2, False),
         ("report", "halfcheetah-medium"),
     ]  # fmt: skip
     calls.clear()
