@@ -207,3 +207,118 @@ def test_rlpd_has_layernorm_critic_ensembles_rlpd_entropy_and_a_random_pair_in_i
     assert drawn and set(drawn) == {6}  # one draw among the 6 critics per update
     with pytest.raises(ValueError, match="num_min_qs"):
         RLPD("MlpPolicy", toy.PRECISION_ID, num_min_qs=7, policy_kwargs={"net_arch": [8], "n_critics": 6})
+
+
+def pixel_model(algo, **config):
+    """``algo`` from pixels as the runner builds it (MultiInputPolicy, tiny encoder) with 2 recorded demos."""
+    from conftest import TinyImageEnv
+
+    from c2f_envs.demos import record_episode
+    from sb3_c2f.benchmark import algos
+
+    rng = np.random.default_rng(0)
+    env = TinyImageEnv(dict_obs=True, size=20)
+    demos = [record_episode(env, s, rng.uniform(-2, 2, (10, 2)).astype(np.float32)) for s in range(2)]
+    extra = ", num_atoms=11" if algo == "drqv2plus" else ""
+    entry = {
+        "policy": "MultiInputPolicy", "batch_size": 8,
+        "policy_kwargs": f"dict(net_arch=[16]{extra}, features_extractor_kwargs=dict(cnn_channels=(4, 4, 4, 4)))",
+        **config,
+    }  # fmt: skip
+    model = algos.build_model(algo, TinyImageEnv(dict_obs=True, size=20), entry, demos, 0, 40, bc_data="all")
+    return model, env
+
+
+def test_drqv2plus_from_pixels_encodes_once_and_only_the_critic_trains_the_encoder(tmp_path):
+    """The authors' pixel update: one encoder shared by actor, critic and targets; each batch encoded once
+    (observations with gradients, next observations without); the critic's loss trains it through its own
+    optimizer, the actor's loss never reaches it; save/load keeps the encoder and its optimizer."""
+    from stable_baselines3.common.logger import configure
+
+    from sb3_c2f.baselines import DrQV2Plus, DrQV2PlusPixelPolicy
+    from sb3_c2f.common.networks import C2FFeaturesExtractor
+
+    model, env = pixel_model("drqv2plus", learning_starts=0)
+    policy = model.policy
+    assert isinstance(policy, DrQV2PlusPixelPolicy) and isinstance(policy.encoder, C2FFeaturesExtractor)
+    encoder = {id(p) for p in policy.encoder.parameters()}
+    assert {id(p) for g in policy.encoder_optimizer.param_groups for p in g["params"]} == encoder
+    for net in (policy.actor, policy.critic, policy.actor_target, policy.critic_target):
+        assert not encoder & {id(p) for p in net.parameters()}  # read through, not owned
+    assert isinstance(policy.encoder_optimizer, th.optim.AdamW)
+    assert policy.encoder_optimizer.defaults["weight_decay"] == 0.1
+    calls = []
+    policy.encoder.register_forward_hook(lambda m, i, o: calls.append(o.requires_grad))
+    before = {k: v.clone() for k, v in policy.encoder.state_dict().items()}
+    model.set_logger(configure(None, []))
+    model.train(gradient_steps=1, batch_size=8)
+    assert calls == [True, False]  # observations with gradients, next observations without
+    assert any(not th.equal(before[k], v) for k, v in policy.encoder.state_dict().items())
+    # The actor's loss, on the features detached, leaves no gradient on the encoder.
+    batch = model.replay_buffer.sample(8)
+    features, _ = model.encoded(batch)
+    policy.encoder.zero_grad(set_to_none=True)
+    loss, _ = model.actor_loss(features.detach(), batch.actions, batch.is_demo)
+    loss.backward()
+    assert all(p.grad is None for p in policy.encoder.parameters())
+    model.learn(20)
+    model.save(tmp_path / "m.zip")
+    loaded = DrQV2Plus.load(tmp_path / "m.zip", env=env)
+    obs = model.env.reset()
+    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
+    saved, restored = model.policy.encoder_optimizer.state_dict(), loaded.policy.encoder_optimizer.state_dict()
+    assert saved["state"].keys() == restored["state"].keys() and len(saved["state"]) > 0
+
+
+def test_drqv2plus_pixel_batches_are_randomly_shifted_before_encoding(monkeypatch):
+    from sb3_c2f.baselines import drqv2plus
+
+    model, _ = pixel_model("drqv2plus", learning_starts=0)
+    seen = []
+
+    def spy(observations, keys, pad=4):
+        seen.append((sorted(keys), observations["front"].dtype))
+        return observations
+
+    monkeypatch.setattr(drqv2plus, "augment_observations", spy)
+    model.encoded(model.replay_buffer.sample(4))
+    assert seen == [(["front", "wrist"], th.uint8)] * 2  # obs and next obs, shifted as uint8 images
+    model.augment_images = False
+    model.encoded(model.replay_buffer.sample(4))
+    assert len(seen) == 2
+
+
+def test_pixel_policies_refuse_the_wrong_observation_space():
+    from conftest import TinyImageEnv
+
+    from sb3_c2f.baselines import BC, DrQV2Plus
+
+    for cls in (DrQV2Plus, BC):
+        with pytest.raises(ValueError, match="CnnPolicy needs an image"):
+            cls("CnnPolicy", "Pendulum-v1")
+        with pytest.raises(ValueError, match="MultiInputPolicy needs a Dict"):
+            cls("MultiInputPolicy", "Pendulum-v1")
+        with pytest.raises(ValueError, match="MultiInputPolicy"):  # SB3's own check
+            cls("MlpPolicy", TinyImageEnv(dict_obs=True, size=20))
+
+
+def test_bc_from_pixels_has_cqns_encoder_shifts_the_demo_images_and_round_trips(tmp_path, monkeypatch):
+    from sb3_c2f.baselines import BC, bc
+    from sb3_c2f.common.networks import C2FFeaturesExtractor, augment_observations
+
+    model, env = pixel_model("bc", offline_updates=3)
+    assert isinstance(model.actor.features_extractor, C2FFeaturesExtractor)
+    assert model._demo_obs["front"].shape == (20, 3, 20, 20) and model._demo_obs["front"].dtype == np.uint8
+    seen = []
+
+    def spy(observations, keys, pad=4):
+        seen.append((sorted(keys), observations["front"].dtype))
+        return augment_observations(observations, keys, pad)
+
+    monkeypatch.setattr(bc, "augment_observations", spy)
+    model.pretrain()
+    assert seen == [(["front", "wrist"], th.uint8)] * 3
+    model.save(tmp_path / "bc.zip")
+    loaded = BC.load(tmp_path / "bc.zip", env=env)
+    obs = model.env.reset()
+    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])

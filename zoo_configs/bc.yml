@@ -161,3 +161,20 @@ C2F/RS-NutAssemblyRound-v0:
 C2F/RS-NutAssemblySquare-v0:
   <<: *default
   demo_action_scaling: true
+
+# Pixel observations (the benchmark runner's --obs pixels / pixels+state; not a task id), merged over the task's
+# entry, with the MultiInputPolicy: CQN's camera encoder per image (BC's default for the pixel policies) and random
+# shifts of 4 pixels on the demo images, as the pixel RL methods have. "pixels": sized for a 2-core CPU as cqn.yml's
+# (64x64 images, 64 demo rows per update, a quarter of the encoder's channels); "pixels-gpu": 84x84, 256 rows and
+# the authors' channels.
+pixels:
+  batch_size: 64
+  env_kwargs:
+    image_size: 64
+  policy_kwargs: "dict(net_arch=[256, 256], features_extractor_kwargs=dict(cnn_channels=(8, 16, 32, 64)))"
+
+pixels-gpu:
+  batch_size: 256
+  env_kwargs:
+    image_size: 84
+  policy_kwargs: "dict(net_arch=[256, 256])"

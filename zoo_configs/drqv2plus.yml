@@ -169,3 +169,23 @@ C2F/RS-NutAssemblyRound-v0:
 C2F/RS-NutAssemblySquare-v0:
   <<: *default
   demo_action_scaling: true
+
+# Pixel observations (the benchmark runner's --obs pixels / pixels+state; not a task id), merged over the task's
+# entry, with the MultiInputPolicy (DrQV2PlusPixelPolicy: CQN's camera encoder per image, trained by the critic's
+# loss, random shifts of 4 pixels, the actor on the features detached, as the authors' drqv2plus.py). "pixels" is
+# sized for a 2-core CPU as cqn.yml's: 64x64 images, 64-row batches of which half are demos (32 + 32, CQN's), the
+# encoder with a quarter of the authors' channels (8-64), a 100k-row replay memory. "pixels-gpu": the paper's
+# sizes (84x84, 256 + 256 rows, channels 32-256, 1,024-wide MLPs as in the authors' config), with --device cuda.
+pixels:
+  batch_size: 64
+  buffer_size: 100000
+  env_kwargs:
+    image_size: 64
+  policy_kwargs: "dict(net_arch=[256, 256], num_atoms=101, v_min=-2.0, v_max=2.0, features_extractor_kwargs=dict(cnn_channels=(8, 16, 32, 64)))"
+
+pixels-gpu:
+  batch_size: 512
+  buffer_size: 100000
+  env_kwargs:
+    image_size: 84
+  policy_kwargs: "dict(net_arch=[1024, 1024], num_atoms=101, v_min=-2.0, v_max=2.0)"

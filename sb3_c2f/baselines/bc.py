@@ -33,6 +33,8 @@ from sb3_c2f.common.demos import (
     match_observations,
     resolve_demonstrations,
 )
+from sb3_c2f.common.networks import C2FFeaturesExtractor, augment_observations, image_keys
+from sb3_c2f.common.policies import check_policy_space
 from sb3_c2f.common.utils import check_choice, import_env_suite
 
 SelfBC = TypeVar("SelfBC", bound="BC")
@@ -51,7 +53,10 @@ def _take(obs: Any, rows: np.ndarray) -> Any:
 class BC(TD3):
     """Behaviour cloning by MSE on the demonstrations' actions, trained offline.
 
-    :param policy: ``"MlpPolicy"``, ``"CnnPolicy"`` or ``"MultiInputPolicy"`` (SB3's TD3 policies)
+    :param policy: ``"MlpPolicy"``, ``"CnnPolicy"`` or ``"MultiInputPolicy"`` (SB3's TD3 policies); the
+        pixel policies encode images with CQN's camera encoder
+        (:class:`~sb3_c2f.common.networks.C2FFeaturesExtractor`, the encoder CQN and DrQ-v2+ have) unless
+        ``policy_kwargs`` names another ``features_extractor_class``
     :param env: env or env id
     :param demonstrations: episodes (a list, an ``.npz`` file or ``minari:<id>``), actions in env units
     :param bc_data: which episodes are BC data: ``"all"`` (default: every transition, successful or not)
@@ -60,6 +65,8 @@ class BC(TD3):
     :param batch_size: demo rows per update
     :param offline_updates: updates of :meth:`pretrain` when called without a count; the benchmark runner
         runs them before the first env step (an algorithm that learns offline declares this attribute)
+    :param augment_images: randomly shift the demo images of each update by up to 4 pixels (DrQ-v2's
+        augmentation, as the pixel RL methods have; pixel policies only)
     :param policy_kwargs: e.g. ``{"net_arch": [512, 512]}`` (the default: the width of CQN's critic)
     :param _init_setup_model: build the networks (and add ``demonstrations``) at construction
     :param kwargs: SB3's TD3 arguments (``seed``, ``device``, ``tensorboard_log``, ``verbose``, ...)
@@ -76,11 +83,15 @@ class BC(TD3):
         policy_kwargs: dict[str, Any] | None = None,
         buffer_size: int = 1,
         bc_data: str = "all",
+        augment_images: bool = True,
         _init_setup_model: bool = True,
         **kwargs: Any,
     ) -> None:
         import_env_suite(env)
         check_choice("bc_data", bc_data, DEMO_MODES)
+        policy_kwargs = dict(policy_kwargs or {})
+        if policy in ("CnnPolicy", "MultiInputPolicy"):
+            policy_kwargs.setdefault("features_extractor_class", C2FFeaturesExtractor)
         super().__init__(
             policy,
             env,
@@ -88,10 +99,13 @@ class BC(TD3):
             batch_size=batch_size,
             buffer_size=buffer_size,
             learning_starts=0,
-            policy_kwargs={"net_arch": [512, 512], **(policy_kwargs or {})},
+            policy_kwargs={"net_arch": [512, 512], **policy_kwargs},
             _init_setup_model=False,
             **kwargs,
         )
+        if isinstance(policy, str) and getattr(self, "observation_space", None) is not None:
+            check_policy_space(policy, self.observation_space)
+        self.augment_images = augment_images
         self.offline_updates = offline_updates
         self.bc_data = bc_data
         self._demo_obs: Any = None
@@ -151,10 +165,13 @@ class BC(TD3):
             self._logger = configure_logger(self.verbose, self.tensorboard_log, "BC", True)
         self.policy.set_training_mode(True)
         optimizer = self.actor.optimizer
+        keys = image_keys(self.observation_space) if self.augment_images else []
         losses: list[th.Tensor] = []
         for _ in range(n_updates):
             rows = np.random.randint(0, self.n_demo_rows, size=min(self.batch_size, self.n_demo_rows))
             obs = obs_as_tensor(_take(self._demo_obs, rows), self.device)
+            if keys:
+                obs = augment_observations(obs, keys)
             target = th.as_tensor(self._demo_actions[rows], device=self.device)
             loss = F.mse_loss(self.actor(obs), target)
             optimizer.zero_grad()

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -23,28 +23,39 @@ def sample_with_demo_flags(model: OffPolicyAlgorithm, batch_size: int) -> tuple[
     return replay_data, is_demo
 
 
-def demo_batches(model: Any, gradient_steps: int, batch_size: int) -> Iterator[tuple[Any, th.Tensor]]:
-    """The start of a TD3-style ``train()``: training mode and the actor's and critic's learning rates, then
-    ``gradient_steps`` batches with their ``is_demo`` flags, each update counted in ``_n_updates`` as it starts."""
+def demo_batches(
+    model: Any, gradient_steps: int, batch_size: int, extra_optimizers: Sequence[th.optim.Optimizer] = ()
+) -> Iterator[tuple[Any, th.Tensor]]:
+    """The start of a TD3-style ``train()``: training mode and the learning rates of the actor's, the critic's
+    and ``extra_optimizers`` (e.g. a pixel encoder's), then ``gradient_steps`` batches with their ``is_demo``
+    flags, each update counted in ``_n_updates`` as it starts."""
     model.policy.set_training_mode(True)
-    model._update_learning_rate([model.actor.optimizer, model.critic.optimizer])
+    model._update_learning_rate([model.actor.optimizer, model.critic.optimizer, *extra_optimizers])
     for _ in range(gradient_steps):
         model._n_updates += 1
         yield sample_with_demo_flags(model, batch_size)
 
 
-def optimizer_step(optimizer: th.optim.Optimizer, loss: th.Tensor) -> None:
-    """One gradient step of ``optimizer`` on ``loss``."""
-    optimizer.zero_grad()
+def optimizer_step(optimizers: th.optim.Optimizer | Sequence[th.optim.Optimizer], loss: th.Tensor) -> None:
+    """One gradient step on ``loss`` of each optimizer (one, or several that share the loss)."""
+    group = [optimizers] if isinstance(optimizers, th.optim.Optimizer) else list(optimizers)
+    for optimizer in group:
+        optimizer.zero_grad()
     loss.backward()
-    optimizer.step()
+    for optimizer in group:
+        optimizer.step()
 
 
-def smoothed_target_actions(model: Any, replay_data: Any) -> th.Tensor:
-    """TD3's target policy smoothing: ``clip(mu'(s') + clip(N(0, sigma), -c, c), -1, 1)`` (model's sigma, c)."""
+def smoothed_target_actions(model: Any, replay_data: Any, next_observations: Any = None) -> th.Tensor:
+    """TD3's target policy smoothing: ``clip(mu'(s') + clip(N(0, sigma), -c, c), -1, 1)`` (model's sigma, c).
+
+    :param next_observations: what the target actor reads (default: the batch's next observations)
+    """
+    if next_observations is None:
+        next_observations = replay_data.next_observations
     noise = replay_data.actions.clone().normal_(0, model.target_policy_noise)
     noise = noise.clamp(-model.target_noise_clip, model.target_noise_clip)
-    return (model.actor_target(replay_data.next_observations) + noise).clamp(-1, 1)
+    return (model.actor_target(next_observations) + noise).clamp(-1, 1)
 
 
 class UpdateStats:

@@ -208,8 +208,8 @@ def pixel_entry(algo: str, device: str = "auto", conf_dir: str | Path | None = N
     entries = yaml.safe_load(path.read_text()) if path.exists() else {}
     if not isinstance(entries, dict) or key not in entries:
         raise ValueError(
-            f"{path} has no {key!r} entry: {algo} is not set up for pixel observations (CQN, ARSQ and SAC are; "
-            "run the others from state, or add the entry)"
+            f"{path} has no {key!r} entry: {algo} is not set up for pixel observations (CQN, ARSQ, DrQ-v2+, BC "
+            "and SAC are; run the others from state, or add the entry)"
         )
     return dict(entries[key])
 

@@ -246,6 +246,14 @@ def random_shift(images: th.Tensor, pad: int = 4) -> th.Tensor:
     return images.reshape(n, c, h * w).gather(2, pixel.expand(n, c, h * w)).view(n, c, h, w)
 
 
+def image_keys(space: spaces.Space) -> list[str]:
+    """Keys of a (Dict) observation space that hold images, ``[""]`` for a Box image space, ``[]`` for state:
+    the parts :func:`augment_observations` shifts."""
+    if isinstance(space, spaces.Dict):
+        return [k for k, s in space.spaces.items() if is_image_space(s, check_channels=False)]
+    return [""] if is_image_space(space, check_channels=False) else []
+
+
 def augment_observations(observations: th.Tensor | dict[str, th.Tensor], image_keys: Sequence[str], pad: int = 4):
     """Apply :func:`random_shift` to the image parts of a (dict) observation batch."""
     if not image_keys:

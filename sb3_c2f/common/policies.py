@@ -17,7 +17,7 @@ from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 
 from sb3_c2f.common.c2f import CoarseToFine
-from sb3_c2f.common.networks import C2FFeaturesExtractor
+from sb3_c2f.common.networks import C2FFeaturesExtractor, image_keys
 from sb3_c2f.common.utils import describe_non_finite
 
 
@@ -106,10 +106,7 @@ class C2FPolicy(BasePolicy):
     @property
     def image_keys(self) -> list[str]:
         """Observation keys holding images ("" for a Box image space), for augmentation."""
-        space = self.observation_space
-        if isinstance(space, spaces.Dict):
-            return [k for k, s in space.spaces.items() if is_image_space(s, check_channels=False)]
-        return [""] if is_image_space(space, check_channels=False) else []
+        return image_keys(self.observation_space)
 
     def set_training_mode(self, mode: bool) -> None:
         # predict() calls this on every step; walking all modules when nothing changes costs ~0.3 ms.
