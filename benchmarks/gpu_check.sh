@@ -10,7 +10,8 @@
 #   1. the set-up (make setup: the virtualenv and every extra);
 #   2. benchmarks/cost.py --device cuda: the limits, update and acting sections (bf16 where the GPU has it);
 #   3. the runner from pixels+state, one camera, 84x84 (the zoo configs' pixels-gpu entries: 256 + 256 rows for
-#      CQN, 256 for SAC), CQN against SAC with the same 10 demos, one seed, $STEPS env steps, on one task.
+#      CQN and DrQ-v2+, 256 demo rows for BC), CQN against the fair pixel baselines (DrQ-v2+ with its BC term,
+#      BC with the same encoder) with the same 10 demos, one seed, $STEPS env steps, on one task, three lanes.
 set -uo pipefail
 cd "$(dirname "$0")/.."
 OUT="${OUT:-benchmarks/results/gpu_check}"
@@ -32,9 +33,9 @@ timeout 180 "$PY" benchmarks/cost.py --device cuda --sections limits update act 
   || { echo "cost.py failed or ran out of time: $OUT/cost.log"; status=1; }
 
 echo "pixel head-to-head ($TASK, $STEPS steps) ..."
-timeout 300 "$PY" -m sb3_c2f.benchmark --tasks "$TASK" --algos cqn sac --seeds 0 --steps "$STEPS" \
+timeout 300 "$PY" -m sb3_c2f.benchmark --tasks "$TASK" --algos cqn drqv2plus bc --seeds 0 --steps "$STEPS" \
   --eval-every $((STEPS / 2)) --eval-episodes 5 --obs pixels+state --image-size 84 --device cuda \
-  --workers 1 --no-progress --out "$OUT/h2h_pixels" > "$OUT/h2h_pixels.log" 2>&1 \
+  --workers 3 --threads 4 --no-progress --out "$OUT/h2h_pixels" > "$OUT/h2h_pixels.log" 2>&1 \
   || { echo "pixel head-to-head failed or ran out of time (it resumes if run again): $OUT/h2h_pixels.log"; status=1; }
 # The run folders hold checkpoints and models; the reports and each run's run.json are what comes back.
 find "$OUT/h2h_pixels" -name "*.zip" -delete -o -name "*.pkl" -delete 2>/dev/null

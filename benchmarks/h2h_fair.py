@@ -161,7 +161,7 @@ def restore(source: Path, out: Path) -> int:
     return restored
 
 
-def _compare(mine: dict[int, float], other: dict[int, float]) -> dict[str, Any]:
+def paired_difference(mine: dict[int, float], other: dict[int, float]) -> dict[str, Any]:
     """CQN minus another algorithm over the seeds both finished (the runs share demos and evaluation seeds)."""
     from sb3_c2f.benchmark.report import mean_ci
 
@@ -176,33 +176,42 @@ def _compare(mine: dict[int, float], other: dict[int, float]) -> dict[str, Any]:
     return {"seeds": len(seeds), "diff": diff, "ci95": None if len(seeds) < 2 else [low, high], "verdict": verdict}
 
 
-def claims(runs: Sequence[Any]) -> list[dict[str, Any]]:
-    """Per task, CQN's final success against ``bc`` and against the strongest fair baseline (of
-    :data:`FAIR_BASELINES`, the highest mean final success over its finished seeds): the means and the paired
-    difference with its Student-t 95% interval. The verdict says ``ahead`` or ``behind`` only where that interval
-    excludes 0: one rule for every task and comparison, whatever the numbers show.
+def claims(
+    runs: Sequence[Any], task_list: Sequence[str] | None = None, baselines: Sequence[str] = FAIR_BASELINES
+) -> list[dict[str, Any]]:
+    """Per task, CQN's final success against ``bc`` and against the strongest fair baseline (of ``baselines``,
+    the highest mean final success over its finished seeds): the means and the paired difference with its
+    Student-t 95% interval. The verdict says ``ahead`` or ``behind`` only where that interval excludes 0: one
+    rule for every task and comparison, whatever the numbers show.
 
     :param runs: the runner's :class:`~sb3_c2f.benchmark.report.RunData` of the grid
+    :param task_list: the tasks, in the table's order (default: this grid's, :func:`tasks`)
+    :param baselines: the RL baselines with a BC term (default: :data:`FAIR_BASELINES`)
     """
     finals: dict[tuple[str, str], dict[int, float]] = {}
     for r in runs:
         if r.finished:
             finals.setdefault((r.task, r.algo), {})[r.seed] = r.final_success
     rows = []
-    for task in tasks():
+    for task in task_list or tasks():
         cqn = finals.get((task, "cqn"), {})
-        fair = {a: finals[(task, a)] for a in FAIR_BASELINES if (task, a) in finals}
+        fair = {a: finals[(task, a)] for a in baselines if (task, a) in finals}
         best = max(fair, key=lambda a: float(np.mean(list(fair[a].values()))), default=None)
         row: dict[str, Any] = {"task": task, "strongest_fair_baseline": best}
         for name, values in (("cqn", cqn), ("bc", finals.get((task, "bc"), {})), ("fair", fair.get(best, {}))):
             row[name] = {"mean": float(np.mean(list(values.values()))) if values else None, "seeds": len(values)}
-        row["cqn_minus_bc"] = _compare(cqn, finals.get((task, "bc"), {}))
-        row["cqn_minus_fair"] = _compare(cqn, fair.get(best, {}))
+        row["cqn_minus_bc"] = paired_difference(cqn, finals.get((task, "bc"), {}))
+        row["cqn_minus_fair"] = paired_difference(cqn, fair.get(best, {}))
         rows.append(row)
     return rows
 
 
-def claims_markdown(rows: Sequence[dict[str, Any]]) -> str:
+def claims_markdown(
+    rows: Sequence[dict[str, Any]],
+    baselines: Sequence[str] = FAIR_BASELINES,
+    title: str = "The fair head-to-head",
+    command: str = "python benchmarks/h2h_fair.py --report-only",
+) -> str:
     """The claims table (``claims.md``): what the README's head-to-head may state, per task."""
 
     def pct(x: float | None) -> str:
@@ -215,12 +224,12 @@ def claims_markdown(rows: Sequence[dict[str, Any]]) -> str:
         return f"{100 * c['diff']:+.0f}{ci} ({c['seeds']} seed{'s' * (c['seeds'] != 1)}): {c['verdict']}"
 
     lines = [
-        "# The fair head-to-head: CQN against BC and the strongest fair baseline, per task",
+        f"# {title}: CQN against BC and the strongest fair baseline, per task",
         "",
         "Final success (mean over finished seeds; seeds in brackets). The strongest fair baseline is the one of "
-        f"{', '.join(FAIR_BASELINES)} (the RL baselines with the papers' BC term) with the highest mean on the task. "
+        f"{', '.join(baselines)} (the RL baselines with the papers' BC term) with the highest mean on the task. "
         "Differences in points, paired by seed, with a Student-t 95% interval; 'ahead' or 'behind' only where the "
-        "interval excludes 0. Written by `python benchmarks/h2h_fair.py --report-only`.",
+        f"interval excludes 0. Written by `{command}`.",
         "",
         "| task | cqn | bc | strongest fair baseline | CQN - BC | CQN - strongest |",
         "|---|---|---|---|---|---|",
@@ -236,21 +245,27 @@ def claims_markdown(rows: Sequence[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--tiers", type=int, nargs="+", default=[1, 2, 3, 4])
-    p.add_argument("--out", default="runs/h2h_fair")
+def grid_parser(description: str | None, tiers: Sequence[int], name: str) -> argparse.ArgumentParser:
+    """The options of a tiered grid script (this one, ``h2h_pixels.py``): its output folder ``runs/<name>``, its
+    snapshot ``results/<name>``, the tiers to run, lanes and threads; the rest goes to the runner."""
+    p = argparse.ArgumentParser(description=description, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--tiers", type=int, nargs="+", default=list(tiers))
+    p.add_argument("--out", default=f"runs/{name}")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--list", action="store_true", help="print the runs in submission order and their state")
     p.add_argument("--report-only", action="store_true")
     p.add_argument(
         "--snapshot",
-        default=str(Path(__file__).parent / "results" / "h2h_fair"),
+        default=str(Path(__file__).parent / "results" / name),
         help="folder of the committed snapshot: restored into --out first, written after the grid",
     )
     p.add_argument("--snapshot-only", action="store_true", help="only write the snapshot of --out")
-    own, rest = p.parse_known_args(argv)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    own, rest = grid_parser(__doc__, [tier for tier, *_ in PLAN], "h2h_fair").parse_known_args(argv)
     if not OPEN_TASKS:
         raise SystemExit("OPEN_TASKS is empty: run benchmarks/bc_ceiling.py and copy its 'chosen' tasks here")
     from sb3_c2f.benchmark.cli import run_grid

@@ -32,3 +32,23 @@ def single_frame_shape(shape: tuple[int, ...], k: int, key: str | None = None) -
             f"is not a multiple of frame_stack={k}"
         )
     return shape[:axis] + (shape[axis] // k,) + shape[axis + 1 :]
+
+
+def stack_episode_frames(
+    observations: np.ndarray | dict[str, np.ndarray], k: int
+) -> np.ndarray | dict[str, np.ndarray]:
+    """The ``k``-frame stacks of an episode's single-frame observations ``[T + 1, *frame]`` (or a Dict of them), as
+    the suite's ``FrameStack`` would have returned them: oldest first, concatenated along :func:`channel_axis`,
+    the first observation repeated before the episode's start. One gather per key, no loop over steps.
+    """
+    if k == 1:
+        return observations
+    if isinstance(observations, dict):
+        return {key: np.asarray(stack_episode_frames(value, k)) for key, value in observations.items()}
+    frames = np.asarray(observations)
+    steps = np.arange(len(frames))
+    window = np.clip(steps[:, None] - (k - 1) + np.arange(k)[None, :], 0, None)  # [T + 1, k], oldest first
+    axis = channel_axis(frames.shape[1:])
+    gathered = np.moveaxis(frames[window], 1, 1 + axis)  # the frame axis just before the channel axis
+    shape = frames.shape[1:]
+    return gathered.reshape(len(frames), *shape[:axis], k * shape[axis], *shape[axis + 1 :])

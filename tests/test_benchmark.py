@@ -131,9 +131,9 @@ def test_pixel_mode_merges_the_pixel_entry_and_is_a_run_setting(tmp_path, tiny_c
 
 @pytest.mark.slow
 def test_tiny_pixel_grid_records_its_observation_mode(tmp_path, capsys):
-    """Issue 25: --obs pixels+state with two stacked frames for CQN and SAC: single-frame images in the demos,
-    stacks in the envs, the MultiInputPolicy, the mode in run.json, config.yml and the report; the same grid from
-    state is refused in that folder."""
+    """Issue 25: --obs pixels+state with two stacked frames for CQN, SAC and the fair pixel baselines (DrQ-v2+,
+    BC): single-frame images in the demos, stacks in the envs, the MultiInputPolicy, the mode in run.json,
+    config.yml and the report; the same grid from state is refused in that folder."""
     task = "C2F/MW-reach-v3"
     conf = tmp_path / "conf"
     conf.mkdir()
@@ -144,6 +144,8 @@ def test_tiny_pixel_grid_records_its_observation_mode(tmp_path, capsys):
             {**TINY["sac"], "buffer_size": 2000},
             "dict(net_arch=[16], features_extractor_kwargs=dict(cnn_output_dim=8))",
         ),
+        "drqv2plus": ({**TINY["drqv2plus"], "buffer_size": 2000}, f"dict(net_arch=[16], num_atoms=11, {tiny_cnn})"),
+        "bc": (TINY["bc"], f"dict(net_arch=[16], {tiny_cnn})"),
     }
     for algo, (entry, pixel_policy) in entries.items():
         pixels = {"batch_size": 4, "env_kwargs": {"image_size": 64}, "policy_kwargs": pixel_policy}
@@ -154,7 +156,7 @@ def test_tiny_pixel_grid_records_its_observation_mode(tmp_path, capsys):
         (conf / f"{algo}.yml").write_text(yaml.safe_dump({task: entry, "pixels": pixels}))
     out = tmp_path / "bench"
     args = [
-        "--tasks", task, "--algos", "cqn", "sac", "--seeds", "0", "--steps", "30", "--demos", "1",
+        "--tasks", task, "--algos", *entries, "--seeds", "0", "--steps", "30", "--demos", "1",
         "--eval-every", "30", "--eval-episodes", "1", "--out", str(out), "--conf-dir", str(conf),
         "--threads", "1", "--workers", "1", "--no-progress", "--bootstrap-reps", "50", "--frame-stack", "2",
         "--obs", "pixels+state",
@@ -162,7 +164,7 @@ def test_tiny_pixel_grid_records_its_observation_mode(tmp_path, capsys):
     assert cli.main(args) == 0
     demos = load_episodes(out / "demos" / "C2F-MW-reach-v3_1_pixels-state_default_64.npz")
     assert demos[0]["observations"]["corner"].shape[1:] == (64, 64, 3)
-    for algo in ("cqn", "sac"):
+    for algo in entries:
         run_dir = out / algo / "C2F-MW-reach-v3_1"
         info = json.loads((run_dir / "run.json").read_text())
         assert info["status"] == "finished", info.get("error")

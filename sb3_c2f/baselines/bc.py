@@ -24,7 +24,8 @@ from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.utils import obs_as_tensor
 from torch.nn import functional as F
 
-from sb3_c2f.common.buffers import DEMO_MODES
+from c2f_episodes.frames import stack_episode_frames
+from sb3_c2f.common.buffers import DEMO_MODES, env_frame_stack
 from sb3_c2f.common.demos import (
     DemoSource,
     Episode,
@@ -125,7 +126,9 @@ class BC(TD3):
 
     def add_demonstrations(self, episodes: Sequence[Episode]) -> int:
         """Add the episodes' transitions to the BC data (observations checked against the space, actions
-        scaled to ``[-1, 1]``); returns the number of transitions added."""
+        scaled to ``[-1, 1]``); returns the number of transitions added. The episodes hold single frames (as
+        the suite records them); with an env made with ``frame_stack=K`` they are stacked as its
+        ``FrameStack`` stacks them."""
         if not episodes:
             raise ValueError("add_demonstrations() got no episodes")
         if self.bc_data == "successes":
@@ -134,8 +137,11 @@ class BC(TD3):
                 raise ValueError("add_demonstrations() got no successful episodes (bc_data='successes')")
         assert isinstance(self.action_space, spaces.Box)
         obs_parts, action_parts = [], []
+        frame_stack = env_frame_stack(self.env)
         for i, ep in enumerate(episodes):
-            obs = match_observations(ep["observations"], self.observation_space, i)
+            # Episodes hold single frames, as the suite records them (and as the demo buffers take them); an env
+            # that stacks K frames gets the stacks its FrameStack would have returned.
+            obs = match_observations(stack_episode_frames(ep["observations"], frame_stack), self.observation_space, i)
             actions = self.policy.scale_action(check_actions(ep["actions"], self.action_space, i))
             obs_parts.append(_take(obs, np.arange(len(actions))))  # the observation each action was taken in
             action_parts.append(actions.astype(np.float32))

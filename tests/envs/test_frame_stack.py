@@ -67,6 +67,19 @@ def test_images_stack_along_channels_and_dicts_per_key():
     sb3_check_env(env, warn=True)
 
 
+def test_stack_episode_frames_gives_what_the_wrapper_gave():
+    """An episode's single frames stacked offline (BC's demos with a stacking env) equal the wrapper's stacks."""
+    from c2f_episodes.frames import stack_episode_frames
+
+    for k in (1, 3):
+        single = rollout(TinyImageEnv(dict_obs=True), 0, 5)
+        stacked = rollout(FrameStack(TinyImageEnv(dict_obs=True), k), 0, 5)
+        frames = {key: np.stack([o[key] for o in single]) for key in single[0]}
+        mine = stack_episode_frames(frames, k)
+        for key in frames:
+            np.testing.assert_array_equal(mine[key], np.stack([o[key] for o in stacked]))
+
+
 def test_demos_keep_single_frames():
     episodes = fine_reach_demos(2, frame_stack=4)
     space = gym.make("C2F/FineReach-v0").observation_space
