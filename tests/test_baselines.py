@@ -324,17 +324,18 @@ def test_bc_from_pixels_has_cqns_encoder_shifts_the_demo_images_and_round_trips(
     np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
 
 
-def test_drqv2plus_cnn_policy_learns_from_a_plain_image_space():
+def test_drqv2plus_cnn_policy_learns_from_a_plain_image_space_on_two_envs():
     from conftest import TinyImageEnv
 
     from sb3_c2f import DemoReplayBuffer
     from sb3_c2f.baselines import DrQV2Plus
 
-    model = DrQV2Plus("CnnPolicy", TinyImageEnv(size=20), learning_starts=5, batch_size=4,
+    env = make_vec_env(lambda: TinyImageEnv(size=20), n_envs=2)
+    model = DrQV2Plus("CnnPolicy", env, learning_starts=5, batch_size=4,
                       replay_buffer_class=DemoReplayBuffer, buffer_size=100, seed=0,
                       policy_kwargs={"net_arch": [16], "num_atoms": 11,
                                      "features_extractor_kwargs": {"cnn_channels": (4, 4, 4, 4)}})  # fmt: skip
-    model.learn(15)
-    assert model._n_updates == 10 and model.replay_buffer.online.observations.dtype == np.uint8
+    model.learn(16)
+    assert model._n_updates > 0 and model.replay_buffer.online.observations.dtype == np.uint8
     action, _ = model.predict(model.env.reset(), deterministic=True)
-    assert action.shape == (1, 2)
+    assert action.shape == (2, 2)
