@@ -65,3 +65,39 @@ def test_frame_stack_table_pairs_seeds_and_claims_name_drqv2plus(tmp_path):
     (claim, _) = px.claims(one, px.TASKS, px.FAIR_BASELINES)
     assert claim["strongest_fair_baseline"] == "drqv2plus"
     assert claim["cqn_minus_fair"]["diff"] == pytest.approx(0.25)
+
+
+@pytest.mark.slow
+def test_the_script_runs_a_tiny_pixel_grid_and_writes_its_tables_and_snapshot(tmp_path, capsys):
+    """Both grids in one pool with tiny networks and 40-step episodes: each grid's reports, claims.md,
+    frame_stack.md, and a snapshot that a fresh folder restores (nothing is run twice)."""
+    import yaml
+    from test_benchmark import TINY
+
+    px = load_benchmark_script("h2h_pixels")
+    conf = tmp_path / "conf"
+    conf.mkdir()
+    tiny_cnn = "features_extractor_kwargs=dict(cnn_channels=(4, 4, 4, 4))"
+    extra = {"cqn": "", "drqv2plus": ", num_atoms=11", "bc": ""}
+    for algo in px.ALGOS:
+        pixels = {"batch_size": 4, "env_kwargs": {"image_size": 64},
+                  "policy_kwargs": f"dict(net_arch=[16]{extra[algo]}, {tiny_cnn})"}  # fmt: skip
+        if algo == "cqn":
+            pixels["demo_batch_size"] = 4
+        entry = {"policy": "MlpPolicy", **TINY[algo], "buffer_size": 2000, "env_kwargs": {"max_episode_steps": 40}}
+        (conf / f"{algo}.yml").write_text(yaml.safe_dump({t: entry for t in px.TASKS} | {"pixels": pixels}))
+    out, snap = tmp_path / "out", tmp_path / "snap"
+    tiny = ["--conf-dir", str(conf), "--steps", "20", "--eval-every", "20", "--eval-episodes", "1", "--demos", "1",
+            "--bootstrap-reps", "50", "--no-progress"]  # fmt: skip
+    assert px.main(["--out", str(out), "--snapshot", str(snap), *tiny]) == 0
+    assert (out / "frame_stack1" / "results.md").exists() and (out / "frame_stack4" / "results.md").exists()
+    claims = (snap / "claims.md").read_text()
+    assert all(f"`{t}`" in claims for t in px.TASKS) and "drqv2plus" in claims
+    assert f"`{px.TASKS[0]}`" in (snap / "frame_stack.md").read_text()
+    runs = sorted(p.parent.relative_to(snap) for p in snap.glob("*/runs/*/*/run.json"))
+    assert len(runs) == 14 and not list(snap.rglob("*.zip"))
+    fresh = tmp_path / "fresh"
+    capsys.readouterr()
+    assert px.main(["--out", str(fresh), "--snapshot", str(snap), "--list", *tiny]) == 0
+    listed = capsys.readouterr().out
+    assert "restored 14 finished runs" in listed and listed.count("finished") == 15 and "not started" not in listed
