@@ -36,6 +36,7 @@ one commit (each ``run.json`` records it).
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from pathlib import Path
@@ -153,7 +154,9 @@ def run_tiers(args: argparse.Namespace) -> None:
 
 
 def summarise(args: argparse.Namespace) -> dict[str, Any]:
-    """Final normalised scores per grid and algorithm (finished runs), ARSQ - CQN and ARSQ / CQN."""
+    """Final normalised scores per grid and algorithm (finished runs), ARSQ - CQN, ARSQ / CQN (where CQN's mean is
+    above 0 and ARSQ's not below: else None), and the steps of the SAC run behind each task's datasets."""
+    from c2f_envs.datasets import locomotion
     from sb3_c2f.benchmark import report
 
     summary: dict[str, Any] = {"grids": {}, "paper_ratios": PAPER_RATIOS}
@@ -169,6 +172,15 @@ def summarise(args: argparse.Namespace) -> dict[str, Any]:
         summary["grids"][name] = {"dataset": source, "rows": rows, **compare(rows, list(args.algos), "final")}
         pooled["bottom30" if name.endswith("-bottom30") else "all"].extend(rows)
     summary["pooled"] = {k: compare(v, list(args.algos), "final") for k, v in pooled.items() if v}
+    for grid in [*summary["grids"].values(), *summary["pooled"].values()]:
+        ratio = grid.get("arsq_over_cqn")
+        if ratio is not None and (grid["mean"]["cqn"] <= 0 or grid["mean"]["arsq"] < 0):
+            grid["arsq_over_cqn"] = None  # a ratio of normalised scores says something only when both are >= 0
+    summary["sac_steps"] = {}
+    for task in sorted({task_of(d) for _, d, _ in grids(args)}):
+        folder = Path(args.references) / task
+        if (folder / "progress.json").exists():
+            summary["sac_steps"][task] = locomotion.ReferenceRun.read(folder).steps
     return summary
 
 
@@ -277,20 +289,22 @@ def describe_markdown(record: dict[str, Any]) -> str:
 
 
 def _cell(value: float | None) -> str:
-    return "-" if value is None else f"{value:.1f}"
+    return "-" if value is None or not math.isfinite(value) else f"{value:.1f}"
 
 
 def markdown(summary: dict[str, Any], meta: dict[str, Any]) -> str:
     args = meta["args"]
     algos = args["algos"]
+    sac = summary.get("sac_steps") or {}
+    sac_text = ", ".join(f"{task} {steps:,} steps" for task, steps in sac.items()) or "unknown length"
     lines = [
         "# ARSQ under the paper's D4RL protocol (issue 24)",
         "",
         f"`{meta['command']}` at {meta['commit'][:7]} on {meta['machine']}. Budget: "
         f"{args['steps']:,} online env steps per run (the paper: 500k), evaluations every {args['eval_every']:,} "
         f"steps on {args['eval_episodes']} held-out episodes, seeds {args['seeds']}, datasets of "
-        f"{args['dataset_steps']:,} transitions made locally by D4RL's recipe from SAC runs of "
-        f"{args['reference_steps']:,} steps (medium-replay: the SAC run's buffer up to its medium checkpoint). "
+        f"{args['dataset_steps']:,} transitions made locally by D4RL's recipe from SAC runs ({sac_text}; "
+        "medium-replay: the SAC run's buffer up to its medium checkpoint). "
         f"Every episode is BC data; dense rewards; the authors' per-dataset settings (`{args['conf_root']}`). "
         "Score: D4RL's normalised score of the last evaluation (100 = the SAC run's best "
         "checkpoint), mean over the seeds every algorithm finished.",
@@ -304,12 +318,13 @@ def markdown(summary: dict[str, Any], meta: dict[str, Any]) -> str:
         ratio = grid.get("arsq_over_cqn")
         lines.append(
             f"| {name} | {grid['pairs']} | {' | '.join(_cell(grid['mean'].get(a)) for a in algos)} | {diff_text} | "
-            f"{'-' if ratio is None else f'{ratio:.2f}x'} |"
+            f"{'n/a' if ratio is None else f'{ratio:.2f}x'} |"
         )
     lines += [
         "",
         f"The paper's ratios of ARSQ's score to CQN's: {PAPER_RATIOS['all']}x over the nine datasets, about "
-        f"{PAPER_RATIOS['bottom30']}x with the bottom 30% of the data as BC data.",
+        f"{PAPER_RATIOS['bottom30']}x with the bottom 30% of the data as BC data. A ratio is given only where CQN's "
+        "mean score is above 0 and ARSQ's not below (n/a otherwise); the difference and its interval always.",
     ]
     return "\n".join(lines) + "\n"
 

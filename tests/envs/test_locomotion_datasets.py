@@ -296,5 +296,9 @@ def test_paper_protocol_script_makes_the_dataset_runs_its_grid_and_summarises(ru
         assert grid["mean"][row["algo"]] == pytest.approx(row["final"])  # one seed: the mean is the run
     text = (tmp_path / "results" / "arsq_paper_protocol.md").read_text()
     assert "| hopper-medium | 1 |" in text and "500k" in text
+    # The SAC run's real length, whatever --reference-steps says (0: never train); no ratio without an ARSQ row.
+    steps = locomotion.ReferenceRun.read(run.folder).steps  # as it stands now (an earlier test may resume it)
+    assert record["sac_steps"] == {"Hopper-v5": steps} and f"Hopper-v5 {steps:,} steps" in text
+    assert grid.get("arsq_over_cqn") is None
     with pytest.raises(SystemExit, match="not a dataset of the protocol"):
         script.main(["--datasets", "hopper-easy", "--list"])
