@@ -162,7 +162,8 @@ def restore(source: Path, out: Path) -> int:
 
 
 def paired_difference(mine: dict[int, float], other: dict[int, float]) -> dict[str, Any]:
-    """CQN minus another algorithm over the seeds both finished (the runs share demos and evaluation seeds)."""
+    """``mine`` minus ``other`` (CQN minus a baseline, or one setting minus another) over the seeds both finished
+    (the runs share demos and evaluation seeds): the mean, its Student-t 95% interval and the verdict."""
     from sb3_c2f.benchmark.report import mean_ci
 
     seeds = sorted(set(mine) & set(other))
