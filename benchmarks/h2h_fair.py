@@ -200,11 +200,29 @@ def claims(
         best = max(fair, key=lambda a: float(np.mean(list(fair[a].values()))), default=None)
         row: dict[str, Any] = {"task": task, "strongest_fair_baseline": best}
         for name, values in (("cqn", cqn), ("bc", finals.get((task, "bc"), {})), ("fair", fair.get(best, {}))):
-            row[name] = {"mean": float(np.mean(list(values.values()))) if values else None, "seeds": len(values)}
+            row[name] = seed_mean(values)
         row["cqn_minus_bc"] = paired_difference(cqn, finals.get((task, "bc"), {}))
         row["cqn_minus_fair"] = paired_difference(cqn, fair.get(best, {}))
         rows.append(row)
     return rows
+
+
+def pct(x: float | None) -> str:
+    """A success rate in percent, ``-`` for none."""
+    return "-" if x is None else f"{100 * x:.0f}%"
+
+
+def diff(c: dict[str, Any]) -> str:
+    """A :func:`paired_difference` in points: the mean, its interval, the seeds and the verdict."""
+    if c["diff"] is None:
+        return "-"
+    ci = "" if c["ci95"] is None else f" [{100 * c['ci95'][0]:+.0f}, {100 * c['ci95'][1]:+.0f}]"
+    return f"{100 * c['diff']:+.0f}{ci} ({c['seeds']} seed{'s' * (c['seeds'] != 1)}): {c['verdict']}"
+
+
+def seed_mean(values: dict[int, float]) -> dict[str, Any]:
+    """The mean over the seeds of ``{seed: value}`` (None for none) and their number."""
+    return {"mean": float(np.mean(list(values.values()))) if values else None, "seeds": len(values)}
 
 
 def claims_markdown(
@@ -214,15 +232,6 @@ def claims_markdown(
     command: str = "python benchmarks/h2h_fair.py --report-only",
 ) -> str:
     """The claims table (``claims.md``): what the README's head-to-head may state, per task."""
-
-    def pct(x: float | None) -> str:
-        return "-" if x is None else f"{100 * x:.0f}%"
-
-    def diff(c: dict[str, Any]) -> str:
-        if c["diff"] is None:
-            return "-"
-        ci = "" if c["ci95"] is None else f" [{100 * c['ci95'][0]:+.0f}, {100 * c['ci95'][1]:+.0f}]"
-        return f"{100 * c['diff']:+.0f}{ci} ({c['seeds']} seed{'s' * (c['seeds'] != 1)}): {c['verdict']}"
 
     lines = [
         f"# {title}: CQN against BC and the strongest fair baseline, per task",

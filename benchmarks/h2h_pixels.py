@@ -41,8 +41,18 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-from h2h_fair import OPEN_TASKS, claims, claims_markdown, grid_parser, paired_difference, restore, snapshot
+from h2h_fair import (
+    OPEN_TASKS,
+    claims,
+    claims_markdown,
+    diff,
+    grid_parser,
+    paired_difference,
+    pct,
+    restore,
+    seed_mean,
+    snapshot,
+)
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -101,17 +111,14 @@ def frame_stack_rows(one: Sequence[Any], four: Sequence[Any]) -> list[dict[str, 
         stacked, single = finals(four, task), finals(one, task)
         rows.append({
             "task": task,
-            "frames_4": {"mean": float(np.mean(list(stacked.values()))) if stacked else None, "seeds": len(stacked)},
-            "frames_1": {"mean": float(np.mean(list(single.values()))) if single else None, "seeds": len(single)},
+            "frames_4": seed_mean(stacked),
+            "frames_1": seed_mean(single),
             "four_minus_one": paired_difference(stacked, single),
         })  # fmt: skip
     return rows
 
 
 def frame_stack_markdown(rows: Sequence[dict[str, Any]]) -> str:
-    def pct(x: float | None) -> str:
-        return "-" if x is None else f"{100 * x:.0f}%"
-
     lines = [
         "# Frame stacking: CQN from pixels+state with 4 frames against 1",
         "",
@@ -123,12 +130,9 @@ def frame_stack_markdown(rows: Sequence[dict[str, Any]]) -> str:
         "|---|---|---|---|",
     ]
     for r in rows:
-        d = r["four_minus_one"]
-        ci = "" if d["ci95"] is None else f" [{100 * d['ci95'][0]:+.0f}, {100 * d['ci95'][1]:+.0f}]"
-        diff = "-" if d["diff"] is None else f"{100 * d['diff']:+.0f}{ci} ({d['seeds']} seeds): {d['verdict']}"
         lines.append(
             f"| `{r['task']}` | {pct(r['frames_4']['mean'])} ({r['frames_4']['seeds']}) | "
-            f"{pct(r['frames_1']['mean'])} ({r['frames_1']['seeds']}) | {diff} |"
+            f"{pct(r['frames_1']['mean'])} ({r['frames_1']['seeds']}) | {diff(r['four_minus_one'])} |"
         )
     return "\n".join(lines) + "\n"
 
