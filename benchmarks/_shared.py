@@ -11,6 +11,7 @@ import argparse
 import json
 import os
 import platform
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -70,3 +71,109 @@ def write_json(path: Path, data: Any, indent: int = 2) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     text = json.dumps(data, indent=indent, default=float) + "\n"
     atomic_write(path, "json", lambda f: f.write(text.encode()))
+
+
+# --- grid snapshots: a grid's finished runs carried across machines and sessions --------------------------------
+
+#: A grid's report files, copied into its snapshot beside the runs.
+REPORTS = ("results.md", "results.csv", "learning_curves.png", "aggregate.png", "claims.md")
+#: Demo and dataset files up to this size travel in the snapshot. Larger ones (pixel demos, the locomotion datasets)
+#: do not: the grid makes them again, and only runs whose data has the recorded digest are restored.
+SNAPSHOT_DEMO_BYTES = 2_000_000
+
+
+def arrays_digest(path: Path) -> str:
+    """SHA-256 of an ``.npz`` file's arrays (names, dtypes, shapes and bytes, in name order): equal for equal data
+    whatever the zip's timestamps or compression."""
+    import hashlib
+
+    import numpy as np
+
+    digest = hashlib.sha256()
+    with np.load(path, allow_pickle=False) as data:
+        for name in sorted(data.files):
+            arr = np.ascontiguousarray(data[name])
+            digest.update(f"{name}|{arr.dtype.str}|{arr.shape}|".encode())
+            digest.update(arr.tobytes())
+    return digest.hexdigest()
+
+
+def light_files(run_dir: Path) -> list[Path]:
+    """A run folder's files without models and checkpoints (a few hundred kB)."""
+    return [
+        f for f in run_dir.rglob("*")
+        if f.is_file() and f.suffix != ".zip" and "checkpoint" not in f.relative_to(run_dir).parts and f.name != ".lock"
+    ]  # fmt: skip
+
+
+def snapshot(out: Path, dest: Path, grid: Any, reports: Any = REPORTS) -> int:
+    """Copy a grid's reports, its small demo files, the digests of all of them (``runs/demos.json``) and the
+    finished runs' light files from ``out`` to ``dest``; returns the number of finished runs copied.
+
+    :param grid: the runner's specs of the grid (:class:`~sb3_c2f.benchmark.runner.RunSpec`)
+    """
+    from sb3_c2f.benchmark.runner import run_status
+
+    dest.mkdir(parents=True, exist_ok=True)
+    for name in reports:
+        if (out / name).exists():
+            shutil.copy2(out / name, dest / name)
+    digests = {}
+    for demo in sorted((out / "demos").glob("*.npz")):
+        digests[demo.name] = arrays_digest(demo)
+        if demo.stat().st_size <= SNAPSHOT_DEMO_BYTES:
+            (dest / "runs" / "demos").mkdir(parents=True, exist_ok=True)
+            shutil.copy2(demo, dest / "runs" / "demos" / demo.name)
+    if digests:
+        write_json(dest / "runs" / "demos.json", digests, indent=1)
+    done = [spec for spec in grid if run_status(spec) == "finished"]
+    for spec in done:
+        for f in light_files(spec.run_dir):
+            target = dest / "runs" / f.relative_to(out)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(f, target)
+    return len(done)
+
+
+def restore_demos(source: Path, out: Path) -> int:
+    """Copy the snapshot's demo files into ``out/demos`` where ``out`` has none of that name (before the grid
+    makes its demos, so that it reuses the runs' own files); returns the number copied."""
+    copied = 0
+    for demo in (source / "runs" / "demos").glob("*.npz"):
+        if not (out / "demos" / demo.name).exists():
+            (out / "demos").mkdir(parents=True, exist_ok=True)
+            shutil.copy2(demo, out / "demos" / demo.name)
+            copied += 1
+    return copied
+
+
+def restore_runs(source: Path, out: Path) -> int:
+    """Copy the snapshot's finished runs into ``out`` where ``out`` has no such run, each only if its demo file in
+    ``out/demos`` has the digest the snapshot recorded (a snapshot without digests: every run); returns the number
+    restored and prints why any was not (its data missing or different: the run starts again)."""
+    recorded = source / "runs" / "demos.json"
+    digests = json.loads(recorded.read_text()) if recorded.exists() else {}
+    local: dict[str, str | None] = {}
+    restored = 0
+    for info in sorted((source / "runs").glob("*/*/run.json")):
+        run_dir = out / info.parent.relative_to(source / "runs")
+        if (run_dir / "run.json").exists():
+            continue
+        name = json.loads(info.read_text()).get("settings", {}).get("demos")
+        if name in digests:
+            if name not in local:
+                path = out / "demos" / name
+                local[name] = arrays_digest(path) if path.exists() else None
+            if local[name] != digests[name]:
+                why = "is missing" if local[name] is None else "differs from the one it used"
+                print(f"not restored: {run_dir} (its data, {out / 'demos' / name}, {why})", flush=True)
+                continue
+        shutil.copytree(info.parent, run_dir)
+        restored += 1
+    return restored
+
+
+def restore(source: Path, out: Path) -> int:
+    """:func:`restore_demos` then :func:`restore_runs`; returns the number of runs restored."""
+    restore_demos(source, out)
+    return restore_runs(source, out)

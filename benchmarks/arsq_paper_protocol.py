@@ -30,7 +30,11 @@ Usage (from the repository root; every step resumes)::
 
 Each dataset's grid is the benchmark runner's (``<runs>/<dataset>/``: run folders, ``results.md``, figures); the
 summary goes to ``benchmarks/results/arsq_paper_protocol.{json,md}``. Run the grids from a git worktree pinned at
-one commit (each ``run.json`` records it).
+one commit (each ``run.json`` records it). The grids take several sessions, which may run on different machines:
+``--snapshot`` (``benchmarks/results/arsq_protocol/<grid>/``, committed) keeps each grid's reports, the digest of
+its data file (``runs/demos.json``) and its finished runs' small files. On a fresh machine the command makes the
+SAC runs and datasets again, then restores every finished run whose data has the recorded digest and runs the
+rest; a run whose data differs is not restored, and says so (it runs again on this machine's data).
 """
 
 from __future__ import annotations
@@ -44,7 +48,7 @@ from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from _shared import RESULTS, add_numbers, machine, run_meta, write_json  # noqa: E402
+from _shared import RESULTS, add_numbers, machine, restore_runs, run_meta, snapshot, write_json  # noqa: E402
 from suboptimal_data import compare  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -145,12 +149,31 @@ def run_tiers(args: argparse.Namespace) -> None:
     from sb3_c2f.benchmark import cli
 
     argvs = [runner_argv(args, *grid, [seed]) for seed in args.seeds for grid in grids(args)]
-    specs = [spec for argv in argvs for spec in cli.build_specs(cli.parser().parse_args(argv))]
+    specs = [spec for argv in argvs for spec in cli.build_specs(cli.parser().parse_args(argv))]  # writes the data
+    dest = Path(args.snapshot) if args.snapshot else None
+    if dest is not None and dest.exists():  # runs finished elsewhere, where this machine's data is the same
+        restored = sum(restore_runs(dest / name, Path(args.runs) / name) for name, _, _ in grids(args))
+        print(f"restored {restored} finished runs from {dest}", flush=True)
     if cli.run_grid(specs, cli.parser().parse_args(argvs[0]), Path(args.runs), reports=False):
         print("some runs failed (their run.json and error.txt say why)", file=sys.stderr)
     for name, _, _ in grids(args):
         if list((Path(args.runs) / name).glob("*/*/run.json")):
             cli.main(["--report-only", "--out", str(Path(args.runs) / name)])
+    if dest is not None:
+        save_snapshot(args, specs)
+
+
+def save_snapshot(args: argparse.Namespace, specs: list[Any]) -> int:
+    """Each grid's reports, data digests and finished runs' small files in ``--snapshot``/<grid> (the datasets
+    themselves stay out: a fresh machine makes them again from the SAC runs, and restores only the runs whose data
+    has the recorded digest); returns the number of finished runs kept."""
+    kept = 0
+    for name, _, _ in grids(args):
+        grid = [spec for spec in specs if Path(spec.out).name == name]
+        if (Path(args.runs) / name).exists():
+            kept += snapshot(Path(args.runs) / name, Path(args.snapshot) / name, grid)
+    print(f"snapshot: {kept} finished runs -> {args.snapshot}", flush=True)
+    return kept
 
 
 def summarise(args: argparse.Namespace) -> dict[str, Any]:
@@ -345,6 +368,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--results", default=str(RESULTS), help="where arsq_paper_protocol.{json,md} go")
+    p.add_argument(
+        "--snapshot",
+        default=str(RESULTS / "arsq_protocol"),
+        help="the grids' committed snapshot: restored into --runs before running, written after ('' none)",
+    )
+    p.add_argument("--snapshot-only", action="store_true", help="only write the snapshot of --runs")
     p.add_argument("--list", action="store_true", help="print the grids and their state, run nothing")
     p.add_argument("--summary-only", action="store_true", help="summarise the grids' finished runs only")
     p.add_argument(
@@ -381,6 +410,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{name}: {hours:.1f} lane-hours at {args.steps:,} steps x {len(args.seeds)} seeds")
         print(f"all grids: {cost['total_lane_hours']:.1f} lane-hours ({args.workers} lanes: "
               f"{cost['total_lane_hours'] / args.workers:.1f} h)")  # fmt: skip
+        return 0
+    if args.snapshot_only:
+        from sb3_c2f.benchmark import cli
+
+        argvs = [runner_argv(args, *grid) for grid in grids(args) if (Path(args.runs) / grid[0] / "demos").exists()]
+        save_snapshot(args, [spec for argv in argvs for spec in cli.build_specs(cli.parser().parse_args(argv))])
         return 0
     if not (args.summary_only or args.describe):
         for _, dataset, _ in grids(args):

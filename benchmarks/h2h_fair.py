@@ -26,18 +26,18 @@ Run it from a git worktree pinned at one commit (each run's ``run.json`` records
 (``results.md``, ``results.csv``, figures) are the runner's, in ``--out``; ``claims.md`` beside them
 (:func:`claims`) is what the README may state per task: CQN against BC and against the strongest fair baseline,
 with a verdict only where the paired interval excludes 0. ``--snapshot``
-(``benchmarks/results/h2h_fair/``) keeps the reports and, under ``runs/``, the demo files and the small files
-of every finished run (``run.json``, ``evaluations.npz``, monitor and config files; no model, no
-checkpoint), which is all the runner needs to skip a run and the report to count it: a fresh checkout
-restores them into ``--out`` before running, so the grid goes on across machines and sessions
-(unfinished runs restart from step 0 there).
+(``benchmarks/results/h2h_fair/``) keeps the reports and, under ``runs/``, the demo files with their digests
+(``demos.json``) and the small files of every finished run (``run.json``, ``evaluations.npz``, monitor and config
+files; no model, no checkpoint), which is all the runner needs to skip a run and the report to count it: a fresh
+checkout restores them into ``--out`` before running, so the grid goes on across machines and sessions
+(unfinished runs restart from step 0 there). The snapshot functions are ``_shared``'s (:func:`_shared.snapshot`,
+:func:`_shared.restore_runs`), shared with ``h2h_pixels.py`` and ``arsq_paper_protocol.py``.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import shutil
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -46,6 +46,8 @@ from typing import Any
 import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+from _shared import restore_demos, restore_runs, snapshot  # noqa: E402
 
 #: ``choose_tasks`` on ``benchmarks/results/bc_ceiling.json`` (``tests/test_h2h_fair_script.py`` checks it).
 OPEN_TASKS: tuple[str, ...] = (
@@ -112,53 +114,6 @@ def specs(args: argparse.Namespace, tiers: Sequence[int]) -> list[Any]:
 
     by_key = {(s.task, s.algo, s.seed): s for s in build_specs(args)}
     return [by_key[(task, algo, seed)] for _, task, algo, seed in planned(tiers)]
-
-
-def _light_files(run_dir: Path) -> list[Path]:
-    """A run folder's files without models and checkpoints (a few hundred kB)."""
-    return [
-        f for f in run_dir.rglob("*")
-        if f.is_file() and f.suffix != ".zip" and "checkpoint" not in f.relative_to(run_dir).parts and f.name != ".lock"
-    ]  # fmt: skip
-
-
-def snapshot(out: Path, dest: Path, grid: Sequence[Any]) -> int:
-    """Copy the reports, the demo files and the finished runs' light files from ``out`` to ``dest``; returns
-    the number of finished runs copied."""
-    from sb3_c2f.benchmark.runner import run_status
-
-    dest.mkdir(parents=True, exist_ok=True)
-    for name in ("results.md", "results.csv", "learning_curves.png", "aggregate.png", "claims.md"):
-        if (out / name).exists():
-            shutil.copy2(out / name, dest / name)
-    for demo in (out / "demos").glob("*.npz"):
-        (dest / "runs" / "demos").mkdir(parents=True, exist_ok=True)
-        shutil.copy2(demo, dest / "runs" / "demos" / demo.name)
-    done = [spec for spec in grid if run_status(spec) == "finished"]
-    for spec in done:
-        for f in _light_files(spec.run_dir):
-            target = dest / "runs" / f.relative_to(out)
-            target.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(f, target)
-    return len(done)
-
-
-def restore(source: Path, out: Path) -> int:
-    """Copy the snapshot's demo files and finished runs into ``out`` where ``out`` has no such run; returns
-    the number of runs restored."""
-    runs = source / "runs"
-    restored = 0
-    for demo in (runs / "demos").glob("*.npz"):
-        if not (out / "demos" / demo.name).exists():
-            (out / "demos").mkdir(parents=True, exist_ok=True)
-            shutil.copy2(demo, out / "demos" / demo.name)
-    for info in runs.glob("*/*/run.json"):
-        run_dir = out / info.parent.relative_to(runs)
-        if (run_dir / "run.json").exists():
-            continue
-        shutil.copytree(info.parent, run_dir)
-        restored += 1
-    return restored
 
 
 def paired_difference(mine: dict[int, float], other: dict[int, float]) -> dict[str, Any]:
@@ -284,9 +239,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     args = runner_args(["--out", own.out, "--workers", str(own.workers), "--threads", str(own.threads), *rest])
     out, dest = Path(own.out), Path(own.snapshot)
-    if not own.snapshot_only and dest.exists():
-        print(f"restored {restore(dest, out)} finished runs from {dest}", flush=True)
+    restoring = not own.snapshot_only and dest.exists()
+    if restoring:  # the runs' own demo files first, so that the grid reuses them
+        restore_demos(dest, out)
     grid = specs(args, own.tiers)
+    if restoring:
+        print(f"restored {restore_runs(dest, out)} finished runs from {dest}", flush=True)
     if own.snapshot_only:
         print(f"snapshot: {snapshot(out, dest, grid)} finished runs -> {dest}")
         return 0

@@ -28,8 +28,10 @@ Usage::
     python benchmarks/h2h_pixels.py --snapshot-only   # copy reports and finished runs' small files
 
 As ``h2h_fair.py``: run it from a git worktree pinned at one commit; ``--snapshot``
-(``benchmarks/results/h2h_pixels/``) keeps each grid's reports and its finished runs' small files, and is
-restored into ``--out`` first, so the grid goes on across sessions.
+(``benchmarks/results/h2h_pixels/``) keeps each grid's reports, the digests of its demo files and its finished
+runs' small files, and is restored into ``--out`` first, so the grid goes on across sessions and machines. The
+pixel demos (megabytes) stay out of it: a fresh folder makes them again and restores only the runs whose demos
+have the recorded digest (the scripted demos are deterministic).
 """
 
 from __future__ import annotations
@@ -49,12 +51,12 @@ from h2h_fair import (
     grid_parser,
     paired_difference,
     pct,
-    restore,
     seed_mean,
-    snapshot,
 )
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+from _shared import restore_demos, restore_runs, snapshot  # noqa: E402
 
 TASKS: tuple[str, ...] = OPEN_TASKS[:2]
 ALGOS = ("cqn", "drqv2plus", "bc")
@@ -165,8 +167,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     out, dest = Path(own.out), Path(own.snapshot)
     planned = grids(own.tiers, out, ["--workers", str(own.workers), "--threads", str(own.threads), *rest])
-    if not own.snapshot_only and dest.exists():
-        restored = sum(restore(dest / grid, out / grid) for _, grid, _ in planned if (dest / grid).exists())
+    restoring = [grid for _, grid, _ in planned if (dest / grid).exists()] if not own.snapshot_only else []
+    for grid in restoring:  # small demo files first, so that the grid reuses them
+        restore_demos(dest / grid, out / grid)
+    if restoring:  # the demos made (the runner's demo_file), then the runs on the same data
+        for _, _, args in planned:
+            build_specs(args)
+        restored = sum(restore_runs(dest / grid, out / grid) for grid in restoring)
         print(f"restored {restored} finished runs from {dest}", flush=True)
 
     def save_snapshot() -> None:

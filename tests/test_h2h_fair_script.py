@@ -4,6 +4,7 @@ import json
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
 from conftest import load_benchmark_script
 
 RESULTS = Path(__file__).resolve().parents[1] / "benchmarks" / "results"
@@ -61,15 +62,50 @@ def test_snapshot_keeps_the_finished_runs_light_files_and_restore_brings_them_ba
         for name in ("evaluations.npz", "model.zip", "checkpoint/replay_buffer.pkl"):
             (spec.run_dir / name).write_bytes(b"x")
     (out / "demos").mkdir()
-    (out / "demos" / "task_10.npz").write_bytes(b"demo")
+    np.savez_compressed(out / "demos" / "task_10.npz", actions=np.arange(6.0))
     (out / "results.md").write_text("# table")
     assert h2h.snapshot(out, dest, [finished, running]) == 1
     kept = sorted(str(f.relative_to(dest)) for f in dest.rglob("*") if f.is_file())
     run = f"runs/{finished.run_dir.relative_to(out)}"
-    assert kept == sorted(["results.md", "runs/demos/task_10.npz", f"{run}/evaluations.npz", f"{run}/run.json"])
-    assert h2h.restore(dest, fresh) == 1 and h2h.restore(dest, fresh) == 0  # nothing is overwritten
+    expected = ["results.md", "runs/demos/task_10.npz", "runs/demos.json", f"{run}/evaluations.npz", f"{run}/run.json"]
+    assert kept == sorted(expected)
+    assert h2h.restore_demos(dest, fresh) == 1 and h2h.restore_runs(dest, fresh) == 1
+    assert h2h.restore_demos(dest, fresh) == 0 and h2h.restore_runs(dest, fresh) == 0  # nothing is overwritten
     moved = h2h.specs(h2h.runner_args(["--out", str(fresh)]), [1])[0]
-    assert run_status(moved) == "finished" and (fresh / "demos" / "task_10.npz").read_bytes() == b"demo"
+    assert run_status(moved) == "finished"
+    assert np.array_equal(np.load(fresh / "demos" / "task_10.npz")["actions"], np.arange(6.0))
+
+
+def test_restore_brings_back_only_the_runs_whose_data_has_the_recorded_digest(tmp_path, capsys):
+    """A snapshot without the (large) data file: a fresh folder restores a run only where the data it makes again
+    has the digest the snapshot recorded; different or missing data: the run is not restored, and it says why."""
+    shared = load_benchmark_script("_shared")
+    from sb3_c2f.benchmark.runner import RunSpec
+
+    out, dest = tmp_path / "out", tmp_path / "snap"
+    specs = [
+        RunSpec(f"Task{i}-v0", "cqn", 0, 10, 5, 1, 5, str(out / "demos" / f"data{i}.npz"), str(out)) for i in range(2)
+    ]
+    (out / "demos").mkdir(parents=True)
+    rng = np.random.default_rng(0)  # random floats do not compress: each file is over the size that travels
+    for i, spec in enumerate(specs):
+        np.savez_compressed(spec.demos_path, observations=rng.standard_normal(shared.SNAPSHOT_DEMO_BYTES // 4), step=i)
+        spec.run_dir.mkdir(parents=True)
+        (spec.run_dir / "run.json").write_text(json.dumps({"status": "finished", "settings": spec.settings()}))
+    assert shared.snapshot(out, dest, specs) == 2
+    assert not (dest / "runs" / "demos").exists()  # too large to travel: only the digests do
+    digests = json.loads((dest / "runs" / "demos.json").read_text())
+    assert digests == {f"data{i}.npz": shared.arrays_digest(Path(s.demos_path)) for i, s in enumerate(specs)}
+    fresh = tmp_path / "fresh"
+    (fresh / "demos").mkdir(parents=True)
+    with np.load(specs[0].demos_path) as same:  # the same arrays written again (another zip: same digest)
+        np.savez(fresh / "demos" / "data0.npz", **same)
+    np.savez_compressed(fresh / "demos" / "data1.npz", observations=np.zeros(3), step=np.array(1))  # other data
+    assert shared.restore_runs(dest, fresh) == 1
+    assert (fresh / "cqn" / "Task0-v0_1" / "run.json").exists() and not (fresh / "cqn" / "Task1-v0_1").exists()
+    assert "differs from the one it used" in capsys.readouterr().out
+    (fresh / "demos" / "data1.npz").unlink()
+    assert shared.restore_runs(dest, fresh) == 0 and "is missing" in capsys.readouterr().out
 
 
 def test_claims_pick_the_strongest_fair_baseline_and_judge_only_outside_the_interval():

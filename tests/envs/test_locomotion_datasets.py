@@ -54,6 +54,22 @@ def test_reference_run_records_checkpoints_references_and_resumes(run):
         locomotion.train_reference(TASK, 150, run.folder, eval_every=100)
 
 
+def test_reference_run_is_reproducible_so_a_fresh_machine_makes_the_same_datasets(run, tmp_path):
+    """The same seed and budget give the same SAC run, transition for transition (updates included): what lets the
+    protocol's snapshot restore runs on datasets made again elsewhere (their digests match)."""
+    import pickle
+
+    again = locomotion.train_reference(TASK, 200, tmp_path / TASK, eval_every=100, eval_episodes=1, sac_kwargs=TINY_SAC)
+    buffers = []
+    for folder in (run.folder, again.folder):
+        with open(folder / "replay_buffer.pkl", "rb") as f:
+            buffers.append(pickle.load(f))
+    assert buffers[1].full and buffers[1].buffer_size == 200  # every transition kept (the fixture's may be longer)
+    for name in ("observations", "actions", "rewards"):
+        assert np.array_equal(getattr(buffers[0], name)[:200], getattr(buffers[1], name)[:200]), name
+    assert np.abs(buffers[1].actions[150:200]).sum() > 0  # after learning_starts: the trained policy's actions
+
+
 def test_medium_replay_is_the_replay_buffer_up_to_the_medium_checkpoint(run):
     episodes = locomotion.replay_episodes(run, 150)
     assert sum(len(ep["actions"]) for ep in episodes) == 150
@@ -197,17 +213,19 @@ def test_paper_protocol_makes_every_dataset_first_then_runs_seed_tiers(tmp_path,
     monkeypatch.setattr(cli, "run_grid", run_grid)
     monkeypatch.setattr(cli, "main", report_only)
     monkeypatch.setattr(script, "summarise", lambda args: {"grids": {}, "pooled": {}})
+    monkeypatch.setattr(script, "save_snapshot", lambda args, specs: calls.append(("snapshot", len(specs))))
     finished = tmp_path / "runs" / "halfcheetah-medium" / "cqn" / "HalfCheetah-v5_1"
     finished.mkdir(parents=True)
     (finished / "run.json").write_text("{}")
     argv = ["--datasets", "hopper-medium", "halfcheetah-medium", "--bottom30", "", "--seeds", "0", "1",
-            "--algos", "cqn", "bc", "--runs", str(tmp_path / "runs"), "--results", str(tmp_path)]  # fmt: skip
+            "--algos", "cqn", "bc", "--runs", str(tmp_path / "runs"), "--results", str(tmp_path),
+            "--snapshot", str(tmp_path / "snapshot")]  # fmt: skip
     assert script.main(argv) == 0
     tier = [(grid, algo) for grid in ("hopper-medium", "halfcheetah-medium") for algo in ("cqn", "bc")]
     assert calls == [
         ("data", "hopper-medium"), ("data", "halfcheetah-medium"),
         ("pool", [*((g, a, 0) for g, a in tier), *((g, a, 1) for g, a in tier)], 2, False),
-        ("report", "halfcheetah-medium"),
+        ("report", "halfcheetah-medium"), ("snapshot", 8),
     ]  # fmt: skip
     calls.clear()
     monkeypatch.setattr(script, "describe", lambda args: {"datasets": {}, "reference_runs": {}})
@@ -263,9 +281,9 @@ def test_paper_protocol_describe_lists_the_datasets_made_and_their_sac_run(run, 
 
 
 @pytest.mark.slow
-def test_paper_protocol_script_makes_the_dataset_runs_its_grid_and_summarises(run, tmp_path, monkeypatch):
+def test_paper_protocol_script_makes_the_dataset_runs_its_grid_and_summarises(run, tmp_path, monkeypatch, capsys):
     """benchmarks/arsq_paper_protocol.py end to end at a tiny size: the dataset from the SAC run, the runner's
-    grid with the dataset's configs, the summary of normalised scores (issue 24)."""
+    grid with the dataset's configs, the summary of normalised scores (issue 24); its snapshot restored elsewhere."""
     import json
 
     from conftest import load_benchmark_script
@@ -282,7 +300,8 @@ def test_paper_protocol_script_makes_the_dataset_runs_its_grid_and_summarises(ru
     argv = ["--datasets", "hopper-medium", "--bottom30", "", "--algos", "cqn", "bc", "--seeds", "0",
             "--steps", "20", "--eval-every", "10", "--eval-episodes", "1", "--dataset-steps", "60",
             "--runs", str(tmp_path / "runs"), "--references", str(run.folder.parent), "--reference-steps", "0",
-            "--conf-root", str(conf.parent), "--results", str(tmp_path / "results"), "--workers", "1"]  # fmt: skip
+            "--conf-root", str(conf.parent), "--results", str(tmp_path / "results"), "--workers", "1",
+            "--snapshot", str(tmp_path / "snapshot")]  # fmt: skip
     assert script.main(argv) == 0
     record = json.loads((tmp_path / "results" / "arsq_paper_protocol.json").read_text())
     grid = record["grids"]["hopper-medium"]
@@ -302,3 +321,14 @@ def test_paper_protocol_script_makes_the_dataset_runs_its_grid_and_summarises(ru
     assert grid.get("arsq_over_cqn") is None
     with pytest.raises(SystemExit, match="not a dataset of the protocol"):
         script.main(["--datasets", "hopper-easy", "--list"])
+    # Another machine: a fresh --runs restores both finished runs from the snapshot (the data it writes again has the
+    # recorded digest) and runs nothing again.
+    kept = tmp_path / "snapshot" / "hopper-medium" / "runs"
+    assert sorted(p.parent.parent.name for p in kept.glob("*/*/run.json")) == ["bc", "cqn"]
+    assert (kept / "demos.json").exists()  # the data's digest (the file itself too, at this tiny size)
+    fresh = [*argv[: argv.index("--runs") + 1], str(tmp_path / "fresh"), *argv[argv.index("--runs") + 2 :]]
+    capsys.readouterr()
+    assert script.main(fresh) == 0
+    printed = capsys.readouterr().out
+    assert "restored 2 finished runs" in printed and "not restored" not in printed
+    assert not list((tmp_path / "fresh" / "hopper-medium").glob("*/*/checkpoint*"))  # nothing trained here
