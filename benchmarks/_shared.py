@@ -76,7 +76,7 @@ def write_json(path: Path, data: Any, indent: int = 2) -> None:
 # --- grid snapshots: a grid's finished runs carried across machines and sessions --------------------------------
 
 #: A grid's report files, copied into its snapshot beside the runs.
-REPORTS = ("results.md", "results.csv", "learning_curves.png", "aggregate.png", "claims.md")
+REPORTS = ("results.md", "results.csv", "learning_curves.png", "aggregate.png", "claims.md", "seeds.md")
 #: Demo and dataset files up to this size travel in the snapshot. Larger ones (pixel demos, the locomotion datasets)
 #: do not: the grid makes them again, and only runs whose data has the recorded digest are restored.
 SNAPSHOT_DEMO_BYTES = 2_000_000

@@ -19,13 +19,14 @@ Usage::
     python benchmarks/h2h_fair.py --list                      # the runs in submission order, and their state
     python benchmarks/h2h_fair.py                             # run (resumes; finished runs are skipped)
     python benchmarks/h2h_fair.py --tiers 1                   # only the first tier
-    python benchmarks/h2h_fair.py --report-only               # rewrite runs/h2h_fair's reports and claims.md
+    python benchmarks/h2h_fair.py --report-only               # rewrite the reports, claims.md and seeds.md
     python benchmarks/h2h_fair.py --snapshot-only             # copy reports and finished runs to the snapshot
 
 Run it from a git worktree pinned at one commit (each run's ``run.json`` records the commit). The reports
 (``results.md``, ``results.csv``, figures) are the runner's, in ``--out``; ``claims.md`` beside them
 (:func:`claims`) is what the README may state per task: CQN against BC and against the strongest fair baseline,
-with a verdict only where the paired interval excludes 0. ``--snapshot``
+with a verdict only where the paired interval excludes 0; ``seeds.md`` (:func:`seeds_markdown`) every finished
+run's final success, seed by seed, for the tables of the README and ``docs/results.md``. ``--snapshot``
 (``benchmarks/results/h2h_fair/``) keeps the reports and, under ``runs/``, the demo files with their digests
 (``demos.json``) and the small files of every finished run (``run.json``, ``evaluations.npz``, monitor and config
 files; no model, no checkpoint), which is all the runner needs to skip a run and the report to count it: a fresh
@@ -210,6 +211,47 @@ def claims_markdown(
     return "\n".join(lines) + "\n"
 
 
+#: The column order of ``seeds.md``: ours, the BC-alone controls, the RL baselines with a BC term, those without.
+SEED_TABLE_ALGOS = ("cqn", "arsq", "bc", "cbc", "drqv2plus", "td3bc", "rlpd", "sac")
+
+
+def _seed_list(seeds: Sequence[int]) -> str:
+    return f"seed{'s' * (len(seeds) > 1)} {', '.join(map(str, seeds))}"
+
+
+def seeds_markdown(runs: Sequence[Any], task_list: Sequence[str] | None = None) -> str:
+    """Every finished run's final success, per task and algorithm, seed by seed (``seeds.md``): the table the README
+    and ``docs/results.md`` quote while the grid is under way ("36%, 60%": seed 0, then seed 1; "-": not finished).
+
+    :param runs: the runner's :class:`~sb3_c2f.benchmark.report.RunData` of the grid
+    :param task_list: the tasks, in the table's order (default: this grid's, :func:`tasks`)
+    """
+    finals: dict[tuple[str, str], dict[int, float]] = {}
+    for r in runs:
+        if r.finished:
+            finals.setdefault((r.task, r.algo), {})[r.seed] = r.final_success
+    algos = [a for a in SEED_TABLE_ALGOS if any(algo == a for _, algo in finals)]
+    seeds = {a: sorted({s for (_, algo), v in finals.items() if algo == a for s in v}) for a in algos}
+    lines = [
+        "# The fair head-to-head: final success of every finished run, seed by seed",
+        "",
+        f"{sum(len(v) for v in finals.values())} finished runs. Final success on 25 held-out episodes after 10,000 env "
+        "steps, per seed in seed order (seed 0 first); '-': that seed has not finished. Written by "
+        "`python benchmarks/h2h_fair.py --report-only`.",
+        "",
+        "| task | " + " | ".join(f"{a} ({_seed_list(seeds[a])})" for a in algos) + " |",
+        "|---|" + "---|" * len(algos),
+    ]
+    for task in task_list or tasks():
+        cells = []
+        for a in algos:
+            mine = finals.get((task, a), {})
+            cells.append(", ".join(pct(mine.get(s)) for s in seeds[a]) if mine else "-")
+        sanity = " (sanity)" if task in EASY_TASKS else ""
+        lines.append(f"| `{task}`{sanity} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def grid_parser(description: str | None, tiers: Sequence[int], name: str) -> argparse.ArgumentParser:
     """The options of a tiered grid script (this one, ``h2h_pixels.py``): its output folder ``runs/<name>``, its
     snapshot ``results/<name>``, the tiers to run, lanes and threads; the rest goes to the runner."""
@@ -252,7 +294,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         from sb3_c2f.benchmark.report import collect
 
         write_reports(out, grid, reps=args.bootstrap_reps)
-        (out / "claims.md").write_text(claims_markdown(claims(collect(out, grid))))
+        runs = collect(out, grid)
+        (out / "claims.md").write_text(claims_markdown(claims(runs)))
+        (out / "seeds.md").write_text(seeds_markdown(runs))
         print((out / "results.md").read_text())
         print((out / "claims.md").read_text())
         return 0

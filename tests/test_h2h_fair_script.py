@@ -138,3 +138,26 @@ def test_claims_pick_the_strongest_fair_baseline_and_judge_only_outside_the_inte
     assert h2h.claims(runs[:1] + runs[3:4])[0]["cqn_minus_bc"]["verdict"] == "n/a"
     text = h2h.claims_markdown([row])
     assert f"| `{task}` | 80% (3) | 44% (3) | drqv2plus 79% (3) | +36 [+26, +46] (3 seeds): ahead |" in text
+
+
+def test_seeds_table_lists_every_finished_run_seed_by_seed():
+    """``seeds.md``: per task and algorithm the finished seeds' final success in seed order, '-' for a seed not
+    finished where another is, '-' for a task without runs; unfinished runs and absent algorithms are left out."""
+    from sb3_c2f.benchmark.report import RunData
+
+    h2h = load_benchmark_script("h2h_fair")
+    first, second = h2h.tasks()[:2]
+
+    def run(task, algo, seed, final, finished=True):
+        return RunData(task, algo, seed, 10_000, finished, np.array([0, 10_000]), np.array([0.0, final]),
+                       np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), 25, Path("."))  # fmt: skip
+
+    runs = [
+        run(first, "cqn", 0, 0.28), run(first, "cqn", 1, 0.76), run(second, "cqn", 0, 0.5),
+        run(first, "bc", 0, 0.36), run(first, "sac", 0, 1.0, finished=False),
+    ]  # fmt: skip
+    text = h2h.seeds_markdown(runs, [first, second])
+    assert "4 finished runs" in text and "sac" not in text
+    assert "| task | cqn (seeds 0, 1) | bc (seed 0) |" in text  # SEED_TABLE_ALGOS order: cqn before bc
+    assert f"| `{first}` | 28%, 76% | 36% |" in text
+    assert f"| `{second}` | 50%, - | - |" in text
