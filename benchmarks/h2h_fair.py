@@ -215,6 +215,32 @@ def claims_markdown(
 SEED_TABLE_ALGOS = ("cqn", "arsq", "bc", "cbc", "drqv2plus", "td3bc", "rlpd", "sac")
 
 
+def lane_hours_left(grid: Sequence[Any]) -> tuple[int, float]:
+    """The runs of ``grid`` not finished and the lane-hours they should take: each at the mean wall-clock of the
+    finished runs of its algorithm on its task, else of its algorithm (``run.json``'s ``elapsed_seconds``; an
+    unfinished run counts whole). Runs of an algorithm with no finished run count 0 (the estimate says so)."""
+    import json
+
+    from sb3_c2f.benchmark.runner import run_status
+
+    seconds: dict[tuple[str, str], list[float]] = {}
+    left = []
+    for spec in grid:
+        if run_status(spec) == "finished":
+            info = json.loads((spec.run_dir / "run.json").read_text())
+            seconds.setdefault((spec.algo, spec.task), []).append(float(info["elapsed_seconds"]))
+        else:
+            left.append(spec)
+    by_algo: dict[str, list[float]] = {}
+    for (algo, _), values in seconds.items():
+        by_algo.setdefault(algo, []).extend(values)
+    total = 0.0
+    for spec in left:
+        values = seconds.get((spec.algo, spec.task)) or by_algo.get(spec.algo) or [0.0]
+        total += float(np.mean(values))
+    return len(left), total / 3600
+
+
 def _seed_list(seeds: Sequence[int]) -> str:
     return f"seed{'s' * (len(seeds) > 1)} {', '.join(map(str, seeds))}"
 
@@ -305,6 +331,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         for spec in grid:
             tier = tier_of[(spec.task, spec.algo, spec.seed)]
             print(f"tier {tier}  {spec.name:48s} {run_status(spec) or 'not started'}")
+        n_left, hours = lane_hours_left(grid)
+        unknown = sorted({s.algo for s in grid if s.algo not in {f.algo for f in grid if run_status(f) == "finished"}})
+        print(f"left: {n_left} runs, about {hours:.1f} lane-hours at the finished runs' wall-clock"
+              + (f" (no finished run yet, counted as 0: {', '.join(unknown)})" if unknown else ""))  # fmt: skip
         return 0
     code = run_grid(grid, args, out)
     print(f"snapshot: {snapshot(out, dest, grid)} finished runs -> {dest}")

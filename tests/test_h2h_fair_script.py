@@ -161,3 +161,26 @@ def test_seeds_table_lists_every_finished_run_seed_by_seed():
     assert "| task | cqn (seeds 0, 1) | bc (seed 0) |" in text  # SEED_TABLE_ALGOS order: cqn before bc
     assert f"| `{first}` | 28%, 76% | 36% |" in text
     assert f"| `{second}` | 50%, - | - |" in text
+
+
+def test_lane_hours_left_prices_each_run_at_its_algorithms_finished_runs(tmp_path, monkeypatch):
+    """``--list``'s estimate: a run not finished costs the mean wall-clock of its algorithm's finished runs on its
+    task, else on any task; an algorithm without a finished run costs 0."""
+    from sb3_c2f.benchmark.runner import RunSpec
+
+    h2h = load_benchmark_script("h2h_fair")
+
+    def spec(task, algo, seed, elapsed=None):
+        s = RunSpec(task, algo, seed, 10, 5, 1, 5, str(tmp_path / "demos" / "d.npz"), str(tmp_path))
+        if elapsed is not None:
+            s.run_dir.mkdir(parents=True)
+            (s.run_dir / "run.json").write_text(json.dumps({"status": "finished", "elapsed_seconds": elapsed}))
+        return s
+
+    grid = [
+        spec("A-v0", "cqn", 0, 3600.0), spec("A-v0", "cqn", 1, 7200.0), spec("B-v0", "cqn", 0, 360.0),
+        spec("A-v0", "cqn", 2), spec("C-v0", "cqn", 0), spec("A-v0", "arsq", 0),
+    ]  # fmt: skip
+    n_left, hours = h2h.lane_hours_left(grid)
+    # A's seed 2 at A's mean (1.5 h); C at cqn's mean over all tasks (1.1 h); arsq unknown (0).
+    assert n_left == 3 and hours == (5400.0 + (3600.0 + 7200.0 + 360.0) / 3) / 3600
