@@ -17,7 +17,10 @@ The ARSQ paper's protocol (issue 24) is ``--reward dense --bc-data all``: the si
 every episode as BC data; its runs live in ``ds_<quality>_dense_all`` beside the sparse-reward ones.
 
 Runs live in ``<runs>/ds_<quality>`` (the runner's layout and reports); the summary goes to
-``benchmarks/results/suboptimal_data.{json,md}``.
+``benchmarks/results/suboptimal_data.{json,md}``. A grid may span sessions on machines that do not keep ``runs/``:
+``--snapshot`` (default ``benchmarks/results/<out>_runs/<run folder>/``, committed) keeps each grid's reports, the
+digest of its dataset files and its finished runs' small files, and is restored first (only runs whose dataset,
+made again, has the recorded digest).
 """
 
 from __future__ import annotations
@@ -71,6 +74,30 @@ def runner_argv(args: argparse.Namespace, quality: str) -> list[str]:
         "--threads", str(args.threads),
         "--no-progress",
     ]  # fmt: skip
+
+
+def run_quality(args: argparse.Namespace, quality: str) -> int:
+    """One quality's grid through the runner, with its snapshot (``--snapshot``/<run folder>): the finished runs
+    restored first where this machine's dataset file has the digest they were made on, the snapshot written after
+    (the grids span sessions, and a new machine keeps no ``runs/``)."""
+    try:  # run as a script (python benchmarks/suboptimal_data.py) or as a module (python -m benchmarks....)
+        from _shared import restore_runs, snapshot
+    except ImportError:
+        from benchmarks._shared import restore_runs, snapshot
+
+    from sb3_c2f.benchmark import cli
+
+    argv = runner_argv(args, quality)
+    folder = run_folder(args, quality)
+    dest = Path(args.snapshot) / folder.name if args.snapshot else None
+    if dest is not None and dest.exists():
+        cli.build_specs(cli.parser().parse_args(argv))  # the dataset file, made again where missing
+        print(f"restored {restore_runs(dest, folder)} finished runs from {dest}", flush=True)
+    code = benchmark_main(argv)
+    if dest is not None:
+        kept = snapshot(folder, dest, cli.build_specs(cli.parser().parse_args(argv)))
+        print(f"snapshot: {kept} finished runs -> {dest}", flush=True)
+    return code
 
 
 def dataset_success(out: Path, task: str, quality: str, episodes: int, reward: str = "sparse") -> float | None:
@@ -233,10 +260,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--summary-only", action="store_true", help="only summarise the runs already there")
     parser.add_argument("--out", default="suboptimal_data", help="file stem under benchmarks/results/")
+    parser.add_argument(
+        "--snapshot",
+        default=None,
+        help="folder of the grids' committed snapshot, restored before and written after each quality's grid "
+        "(default: benchmarks/results/<out>_runs; '' none)",
+    )
     args = parser.parse_args(argv)
+    if args.snapshot is None:
+        args.snapshot = str(RESULTS / f"{args.out}_runs")
     if not args.summary_only:
         for quality in args.qualities:
-            if benchmark_main(runner_argv(args, quality)) != 0:
+            if run_quality(args, quality) != 0:
                 return 1
     summary = summarise(args)
     grid = [a for a in (argv or []) if a != "--summary-only"]  # the command that makes the runs

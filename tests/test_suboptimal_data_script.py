@@ -89,3 +89,45 @@ def test_summary_pairs_runs_and_computes_offline_and_final(script, tmp_path, mon
     assert f"| noisy | {TASKS[0]} | 50% | 50% (50%) | 100% (100%) | 25% (25%) | 50% (50%) |" in text
     with pytest.raises(ValueError, match=r"another setting \(pretrain: 750 there, 1000 asked\)"):
         script.main(["--summary-only", "--runs", str(tmp_path), *small, "--pretrain", "1000"])
+
+
+def test_each_quality_grid_is_snapshotted_and_restored_on_a_fresh_runs_folder(script, tmp_path, monkeypatch):
+    """``--snapshot``: after each quality's grid its finished runs are kept; a fresh ``--runs`` folder (another
+    machine) gets them back where its dataset file has the recorded digest, so nothing runs twice."""
+    import sb3_c2f.benchmark.cli as cli
+    from sb3_c2f import save_episodes
+    from sb3_c2f.benchmark.runner import RunSpec
+
+    ran: list[str] = []
+
+    def build_specs(args):  # the runner's: the dataset file written once (deterministic), then the specs
+        data = cli.dataset_path(Path(args.out), args.tasks[0], args.dataset, args.demos)
+        if not data.exists():
+            data.parent.mkdir(parents=True, exist_ok=True)
+            episode = {"observations": np.zeros((3, 2)), "actions": np.zeros((2, 1)), "rewards": np.array([0.0, 1.0]),
+                       "terminations": np.array([False, True]), "truncations": np.array([False, False]),
+                       "infos": {"is_success": np.array([False, False, True])}}  # fmt: skip
+            save_episodes(data, [episode])
+        return [RunSpec(args.tasks[0], "cqn", 0, args.steps, args.eval_every, args.eval_episodes, args.eval_every,
+                        str(data), args.out, pretrain=args.pretrain)]  # fmt: skip
+
+    def benchmark_main(argv):
+        for spec in build_specs(runner_parser().parse_args(argv)):
+            if not (spec.run_dir / "run.json").exists():
+                ran.append(spec.out)
+                _fake_run(Path(spec.out), spec.task, spec.algo, spec.seed, [0.0, 0.5, 1.0])
+                info = json.loads((spec.run_dir / "run.json").read_text())
+                (spec.run_dir / "run.json").write_text(json.dumps({**info, "settings": spec.settings()}))
+        return 0
+
+    monkeypatch.setattr(cli, "build_specs", build_specs)
+    monkeypatch.setattr(script, "benchmark_main", benchmark_main)
+    monkeypatch.setattr(script, "RESULTS", tmp_path / "results")
+    argv = ["--tasks", TASKS[0], "--qualities", "noisy", "--algos", "cqn", "--seeds", "0",
+            "--snapshot", str(tmp_path / "snap")]  # fmt: skip
+    assert script.main([*argv, "--runs", str(tmp_path / "here")]) == 0
+    assert ran == [str(tmp_path / "here" / "ds_noisy")]
+    assert (tmp_path / "snap" / "ds_noisy" / "runs" / "demos.json").exists()
+    assert script.main([*argv, "--runs", str(tmp_path / "there")]) == 0
+    assert ran == [str(tmp_path / "here" / "ds_noisy")]  # restored there, not run again
+    assert (tmp_path / "there" / "ds_noisy" / "cqn" / f"{TASKS[0].replace('/', '-')}_1" / "run.json").exists()
