@@ -32,7 +32,7 @@ run's final success, seed by seed, for the tables of the README and ``docs/resul
 files; no model, no checkpoint), which is all the runner needs to skip a run and the report to count it: a fresh
 checkout restores them into ``--out`` before running, so the grid goes on across machines and sessions
 (unfinished runs restart from step 0 there). The snapshot functions are ``_shared``'s (:func:`_shared.snapshot`,
-:func:`_shared.restore_runs`), shared with ``h2h_pixels.py`` and ``arsq_paper_protocol.py``.
+:func:`_shared.restore_runs`), shared with ``h2h_pixels.py``, ``arsq_paper_protocol.py`` and ``suboptimal_data.py``.
 """
 
 from __future__ import annotations
