@@ -171,9 +171,3 @@ def restore_runs(source: Path, out: Path) -> int:
         shutil.copytree(info.parent, run_dir)
         restored += 1
     return restored
-
-
-def restore(source: Path, out: Path) -> int:
-    """:func:`restore_demos` then :func:`restore_runs`; returns the number of runs restored."""
-    restore_demos(source, out)
-    return restore_runs(source, out)
