@@ -1,0 +1,34 @@
+batch_size: 256
+buffer_size: 1000000
+demo_action_scaling: true
+ent_coef: auto
+env_wrapper:
+- sb3_c2f.common.wrappers.DemoActionScaling:
+    low:
+    - -0.41480520367622375
+    - -0.012745813466608524
+    - -0.436657577753067
+    - -0.6567463278770447
+    - -0.30260950326919556
+    - -0.037417951971292496
+    - -0.32802045345306396
+    - -1.0
+    high:
+    - 0.5076677799224854
+    - 0.5921891331672668
+    - 0.33745795488357544
+    - 2.9202240625636477e-09
+    - 0.31724098324775696
+    - 0.3725414276123047
+    - 0.6782631874084473
+    - 1.0
+gamma: 0.99
+gradient_steps: 2
+learning_rate: 0.0003
+learning_starts: 0
+n_timesteps: 10000
+num_min_qs: 2
+policy: MlpPolicy
+policy_kwargs: dict(net_arch=[256, 256], n_critics=10)
+tau: 0.005
+train_freq: 1
