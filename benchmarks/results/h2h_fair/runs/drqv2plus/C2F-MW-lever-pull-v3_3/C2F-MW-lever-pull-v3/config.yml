@@ -1,0 +1,34 @@
+batch_size: 256
+bc_lambda: 1.0
+buffer_size: 1000000
+demo_action_scaling: true
+env_wrapper:
+- sb3_c2f.common.wrappers.DemoActionScaling:
+    low:
+    - -0.899782657623291
+    - -0.331482470035553
+    - -0.6773415803909302
+    - -1.0
+    - -0.8784206509590149
+    - -0.7675467729568481
+    - -0.4529809057712555
+    - -1.0
+    high:
+    - 0.5825492143630981
+    - 1.0
+    - 0.6767287254333496
+    - 0.5460359454154968
+    - 0.8512310981750488
+    - 1.0
+    - 0.7719514966011047
+    - 1.0
+exploration_std: 0.01
+gamma: 0.99
+gradient_steps: 1
+learning_rate: 0.0001
+learning_starts: 0
+n_timesteps: 10000
+policy: MlpPolicy
+policy_kwargs: dict(net_arch=[256, 256], num_atoms=101, v_min=-2.0, v_max=2.0)
+tau: 0.01
+train_freq: 1

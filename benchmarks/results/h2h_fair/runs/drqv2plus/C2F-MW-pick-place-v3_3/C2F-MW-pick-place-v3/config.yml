@@ -1,0 +1,34 @@
+batch_size: 256
+bc_lambda: 1.0
+buffer_size: 1000000
+demo_action_scaling: true
+env_wrapper:
+- sb3_c2f.common.wrappers.DemoActionScaling:
+    low:
+    - -0.5377342104911804
+    - -0.03908827155828476
+    - -0.28300002217292786
+    - -0.7817273139953613
+    - -0.7155210375785828
+    - -0.5363247990608215
+    - -0.29000720381736755
+    - -1.0
+    high:
+    - 0.3654021620750427
+    - 0.6231005191802979
+    - 0.6952356696128845
+    - 0.2861621379852295
+    - 0.8172076344490051
+    - 0.5898773670196533
+    - 1.0
+    - 1.0
+exploration_std: 0.01
+gamma: 0.99
+gradient_steps: 1
+learning_rate: 0.0001
+learning_starts: 0
+n_timesteps: 10000
+policy: MlpPolicy
+policy_kwargs: dict(net_arch=[256, 256], num_atoms=101, v_min=-2.0, v_max=2.0)
+tau: 0.01
+train_freq: 1
