@@ -1,0 +1,14 @@
+algo: arsq
+bc_data: null
+checkpoint_every: 1000
+conf_dir: null
+demos_path: /work/runs/h2h_fair/demos/C2F-MW-sweep-into-v3_10.npz
+device: auto
+eval_episodes: 25
+eval_every: 1000
+out: /work/runs/h2h_fair
+pretrain: 0
+seed: 1
+steps: 10000
+task: C2F/MW-sweep-into-v3
+threads: 1
