@@ -1,0 +1,59 @@
+#!/usr/bin/env bash
+# Start or resume the ARSQ paper-protocol grids (issue 24) in the background, on this machine or a fresh one.
+#
+# Two steps, both resumable, both on the two lanes:
+#   1. the data: each task's SAC reference run (trained or resumed from its last checkpoint up to 300,000 steps)
+#      and its three datasets, Hopper and HalfCheetah in two processes side by side (one torch thread each; the
+#      datasets live in ~/.minari and the SAC runs in $REF, outside the repository, so a fresh machine makes them
+#      again: SAC runs are reproducible, docs/datasets.md); then locomotion_datasets.{json,md} in main's results;
+#   2. the grids: benchmarks/arsq_paper_protocol.py with two workers, which restores main's committed snapshot
+#      (benchmarks/results/arsq_protocol/) of the runs finished elsewhere on the same data, runs the rest and
+#      writes the snapshot and the summary (benchmarks/results/arsq_paper_protocol.{json,md}) when it ends.
+# Both run with one code version, commit $PIN of main, from a git worktree at that commit, so that work on main
+# never mixes into a running grid. Two lanes in all: with WAIT=1 it first waits for the pixel grid
+# (benchmarks/h2h_pixels.py) to end. Usage, from the main checkout after `make setup`:
+#
+#     bash benchmarks/arsq_protocol_resume.sh       # WT=<worktree> OUT=<grids folder> REF=<SAC runs> LOG=<log> WAIT=1
+#
+# Defaults: WT=../wt_arsq, OUT=../runs/arsq_protocol, REF=../runs/locomotion (beside the checkout),
+# LOG=/tmp/arsq.log (the data step's two processes: $LOG.hopper, $LOG.halfcheetah). Check it with `tail $LOG` and
+# `python benchmarks/arsq_paper_protocol.py --runs $OUT --list`.
+set -euo pipefail
+
+ROOT=$(git rev-parse --show-toplevel)
+WT=${WT:-$(dirname "$ROOT")/wt_arsq}
+OUT=${OUT:-$(dirname "$ROOT")/runs/arsq_protocol}
+REF=${REF:-$(dirname "$ROOT")/runs/locomotion}
+LOG=${LOG:-/tmp/arsq.log}
+WAIT=${WAIT:-0}
+PIN=1538924
+
+if pgrep -f "[b]enchmarks/arsq_paper_protocol.py" >/dev/null; then
+    echo "the protocol is running already (pgrep -af arsq_paper_protocol)" >&2
+    exit 1
+fi
+if [ ! -d "$WT" ]; then
+    git -C "$ROOT" worktree add --detach "$WT" "$PIN"
+    ln -s "$ROOT/.venv" "$WT/.venv"
+fi
+HEAD=$(git -C "$WT" rev-parse --short=7 HEAD)
+if [ "$HEAD" != "$PIN" ]; then
+    echo "$WT is at $HEAD, not the protocol's code ($PIN): remove it (git worktree remove $WT) and run again" >&2
+    exit 1
+fi
+
+cd "$WT"
+# The venv's editable install points at the main checkout: PYTHONPATH makes the worktree's code the one imported.
+PROTOCOL="PYTHONPATH='$WT' MUJOCO_GL=egl .venv/bin/python benchmarks/arsq_paper_protocol.py --references '$REF' \
+--results '$ROOT/benchmarks/results'"
+DATA="$PROTOCOL --data-only --workers 1 --threads 1"
+START="$DATA --datasets hopper-medium hopper-medium-replay hopper-medium-expert >>'$LOG.hopper' 2>&1 & \
+$DATA --datasets halfcheetah-medium halfcheetah-medium-replay halfcheetah-medium-expert --bottom30 '' \
+>>'$LOG.halfcheetah' 2>&1 & wait; $PROTOCOL --describe && \
+$PROTOCOL --runs '$OUT' --snapshot '$ROOT/benchmarks/results/arsq_protocol' --workers 2 --threads 1"
+if [ "$WAIT" = 1 ]; then
+    START="while pgrep -f '[b]enchmarks/h2h_pixels.py --out' >/dev/null; do sleep 60; done; $START"
+fi
+nohup bash -c "$START" >>"$LOG" 2>&1 &
+echo "the ARSQ protocol runs from $WT ($HEAD) into $OUT$([ "$WAIT" = 1 ] && echo ' once the pixel grid ends'), pid $!;" \
+    "log: $LOG (data: $LOG.hopper, $LOG.halfcheetah)"
