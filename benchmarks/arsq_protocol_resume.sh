@@ -32,15 +32,8 @@ if pgrep -f "[b]enchmarks/arsq_paper_protocol.py" >/dev/null; then
     echo "the protocol is running already (pgrep -af arsq_paper_protocol)" >&2
     exit 1
 fi
-if [ ! -d "$WT" ]; then
-    git -C "$ROOT" worktree add --detach "$WT" "$PIN"
-    ln -s "$ROOT/.venv" "$WT/.venv"
-fi
-HEAD=$(git -C "$WT" rev-parse --short=7 HEAD)
-if [ "$HEAD" != "$PIN" ]; then
-    echo "$WT is at $HEAD, not the protocol's code ($PIN): remove it (git worktree remove $WT) and run again" >&2
-    exit 1
-fi
+. "$ROOT/benchmarks/_pinned.sh"
+pinned_worktree "$ROOT" "$WT" "$PIN" "protocol"
 
 cd "$WT"
 # The venv's editable install points at the main checkout: PYTHONPATH makes the worktree's code the one imported.
@@ -55,5 +48,5 @@ if [ "$WAIT" = 1 ]; then
     START="while pgrep -f '[b]enchmarks/h2h_pixels.py --out' >/dev/null; do sleep 60; done; $START"
 fi
 nohup bash -c "$START" >>"$LOG" 2>&1 &
-echo "the ARSQ protocol runs from $WT ($HEAD) into $OUT$([ "$WAIT" = 1 ] && echo ' once the pixel grid ends'), pid $!;" \
+echo "the ARSQ protocol runs from $WT ($PIN) into $OUT$([ "$WAIT" = 1 ] && echo ' once the pixel grid ends'), pid $!;" \
     "log: $LOG (data: $LOG.hopper, $LOG.halfcheetah)"

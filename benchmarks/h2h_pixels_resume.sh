@@ -25,15 +25,8 @@ if pgrep -f "benchmarks/h2h_pixels.py --out $OUT" >/dev/null; then
     echo "the pixel grid is running already (pgrep -af h2h_pixels)" >&2
     exit 1
 fi
-if [ ! -d "$WT" ]; then
-    git -C "$ROOT" worktree add --detach "$WT" "$PIN"
-    ln -s "$ROOT/.venv" "$WT/.venv"
-fi
-HEAD=$(git -C "$WT" rev-parse --short=7 HEAD)
-if [ "$HEAD" != "$PIN" ]; then
-    echo "$WT is at $HEAD, not the pixel grid's code ($PIN): remove it (git worktree remove $WT) and run again" >&2
-    exit 1
-fi
+. "$ROOT/benchmarks/_pinned.sh"
+pinned_worktree "$ROOT" "$WT" "$PIN" "pixel grid"
 
 cd "$WT"
 # The venv's editable install points at the main checkout: PYTHONPATH makes the worktree's code the one imported.
@@ -43,4 +36,4 @@ if [ "$WAIT" = 1 ]; then
     START="while pgrep -f '[b]enchmarks/h2h_fair.py --out' >/dev/null; do sleep 60; done; $START"
 fi
 nohup bash -c "$START" >>"$LOG" 2>&1 &
-echo "the pixel grid runs from $WT ($HEAD) into $OUT$([ "$WAIT" = 1 ] && echo ' once the fair grid ends'), pid $!; log: $LOG"
+echo "the pixel grid runs from $WT ($PIN) into $OUT$([ "$WAIT" = 1 ] && echo ' once the fair grid ends'), pid $!; log: $LOG"
