@@ -119,18 +119,25 @@ def specs(args: argparse.Namespace, tiers: Sequence[int]) -> list[Any]:
 
 def paired_difference(mine: dict[int, float], other: dict[int, float]) -> dict[str, Any]:
     """``mine`` minus ``other`` (CQN minus a baseline, or one setting minus another) over the seeds both finished
-    (the runs share demos and evaluation seeds): the mean, its Student-t 95% interval and the verdict."""
+    (the runs share demos and evaluation seeds): the mean, its Student-t 95% interval and the verdict.
+
+    The same difference on every seed (8% against 4% twice: two successful episodes of 25 against one) gives a
+    t-interval of zero width, which would call any such difference certain: there is no interval then, and no
+    verdict (``"n/a (the same difference on every seed)"``), as with a single pair.
+    """
     from sb3_c2f.benchmark.report import mean_ci
 
     seeds = sorted(set(mine) & set(other))
     if not seeds:
         return {"seeds": 0, "diff": None, "ci95": None, "verdict": "n/a"}
-    diff, low, high = mean_ci([mine[s] - other[s] for s in seeds])
+    diffs = [mine[s] - other[s] for s in seeds]
+    diff, low, high = mean_ci(diffs)
     if len(seeds) < 2:
-        verdict = "n/a"  # no interval from one pair
-    else:
-        verdict = "ahead" if low > 0 else "behind" if high < 0 else "level (CI includes 0)"
-    return {"seeds": len(seeds), "diff": diff, "ci95": None if len(seeds) < 2 else [low, high], "verdict": verdict}
+        return {"seeds": 1, "diff": diff, "ci95": None, "verdict": "n/a"}  # no interval from one pair
+    if np.ptp(diffs) < 1e-9:
+        return {"seeds": len(seeds), "diff": diff, "ci95": None, "verdict": "n/a (the same difference on every seed)"}
+    verdict = "ahead" if low > 0 else "behind" if high < 0 else "level (CI includes 0)"
+    return {"seeds": len(seeds), "diff": diff, "ci95": [low, high], "verdict": verdict}
 
 
 def claims(
@@ -195,7 +202,8 @@ def claims_markdown(
         "Final success (mean over finished seeds; seeds in brackets). The strongest fair baseline is the one of "
         f"{', '.join(baselines)} (the RL baselines with the papers' BC term) with the highest mean on the task. "
         "Differences in points, paired by seed, with a Student-t 95% interval; 'ahead' or 'behind' only where the "
-        f"interval excludes 0. Written by `{command}`.",
+        f"interval excludes 0, none where every seed gives the same difference (a t-interval of zero width). "
+        f"Written by `{command}`.",
         "",
         "| task | cqn | bc | strongest fair baseline | CQN - BC | CQN - strongest |",
         "|---|---|---|---|---|---|",

@@ -125,7 +125,8 @@ def frame_stack_markdown(rows: Sequence[dict[str, Any]]) -> str:
         "# Frame stacking: CQN from pixels+state with 4 frames against 1",
         "",
         "Final success (mean over finished seeds; seeds in brackets); the difference in points, paired by seed, "
-        "with a Student-t 95% interval ('ahead' or 'behind' only where it excludes 0). The CQN paper's Table 2c "
+        "with a Student-t 95% interval ('ahead' or 'behind' only where it excludes 0; none where both seeds give "
+        "the same difference). The CQN paper's Table 2c "
         "asks the same on RLBench. Written by `python benchmarks/h2h_pixels.py --report-only`.",
         "",
         "| task | 4 frames | 1 frame | 4 - 1 |",

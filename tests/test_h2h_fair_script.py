@@ -136,6 +136,11 @@ def test_claims_pick_the_strongest_fair_baseline_and_judge_only_outside_the_inte
     assert np.allclose(vs_bc["ci95"], [0.36 - 0.09937, 0.36 + 0.09937], atol=1e-4) and vs_bc["verdict"] == "ahead"
     assert vs_fair["verdict"] == "level (CI includes 0)"  # +0.20, -0.12, -0.04
     assert h2h.claims(runs[:1] + runs[3:4])[0]["cqn_minus_bc"]["verdict"] == "n/a"
+    # The same difference on both seeds (8% against 4%: 2 episodes of 25 against 1): a zero-width t-interval,
+    # so no interval and no verdict.
+    same = h2h.paired_difference({0: 0.08, 1: 0.08}, {0: 0.04, 1: 0.04})
+    assert same["ci95"] is None and same["verdict"] == "n/a (the same difference on every seed)"
+    assert np.isclose(same["diff"], 0.04) and h2h.diff(same) == "+4 (2 seeds): n/a (the same difference on every seed)"
     text = h2h.claims_markdown([row])
     assert f"| `{task}` | 80% (3) | 44% (3) | drqv2plus 79% (3) | +36 [+26, +46] (3 seeds): ahead |" in text
 
