@@ -5,7 +5,8 @@
 #   1. the data: each task's SAC reference run (trained or resumed from its last checkpoint up to 300,000 steps)
 #      and its three datasets, Hopper and HalfCheetah in two processes side by side (one torch thread each; the
 #      datasets live in ~/.minari and the SAC runs in $REF, outside the repository, so a fresh machine makes them
-#      again: SAC runs are reproducible, docs/datasets.md); then locomotion_datasets.{json,md} in main's results;
+#      again; another CPU makes other ones, and then the snapshot's runs go again: docs/datasets.md); then
+#      locomotion_datasets.{json,md} in main's results;
 #   2. the grids: benchmarks/arsq_paper_protocol.py with two workers, which restores main's committed snapshot
 #      (benchmarks/results/arsq_protocol/) of the runs finished elsewhere on the same data, runs the rest and
 #      writes the snapshot and the summary (benchmarks/results/arsq_paper_protocol.{json,md}) when it ends.

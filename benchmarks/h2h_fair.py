@@ -202,7 +202,7 @@ def claims_markdown(
         "Final success (mean over finished seeds; seeds in brackets). The strongest fair baseline is the one of "
         f"{', '.join(baselines)} (the RL baselines with the papers' BC term) with the highest mean on the task. "
         "Differences in points, paired by seed, with a Student-t 95% interval; 'ahead' or 'behind' only where the "
-        f"interval excludes 0, none where every seed gives the same difference (a t-interval of zero width). "
+        "interval excludes 0, none where every seed gives the same difference (a t-interval of zero width). "
         f"Written by `{command}`.",
         "",
         "| task | cqn | bc | strongest fair baseline | CQN - BC | CQN - strongest |",
