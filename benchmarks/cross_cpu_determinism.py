@@ -25,7 +25,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-RESULTS = Path(__file__).resolve().parent / "results"
+from _shared import RESULTS, write_json
+
 #: ``(MKL_CBWR, ATEN_CPU_CAPABILITY)``; None leaves the variable unset (the library's own choice for this CPU).
 SETTINGS: list[tuple[str | None, str | None]] = [
     (None, None),
@@ -69,7 +70,6 @@ def main(argv: list[str] | None = None) -> dict:
     if args.child:
         print(json.dumps(train_once()))
         return {}
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
     from sb3_c2f.common.precision import hardware_info
     from sb3_c2f.common.utils import source_commit
 
@@ -90,7 +90,7 @@ def main(argv: list[str] | None = None) -> dict:
     }
     tag = re.sub(r"[^a-z0-9]+", "_", f"{hardware['cpu_model']} {hardware['cpu_capability']}".lower()).strip("_")
     out = Path(args.out) if args.out else RESULTS / f"cross_cpu_determinism_{tag}.json"
-    out.write_text(json.dumps(record, indent=2))
+    write_json(out, record)
     print(f"-> {out}")
     return record
 
