@@ -91,6 +91,13 @@ def ensure_dataset(dataset: str, args: argparse.Namespace) -> str:
     ds_id = dataset_id(dataset)
     if ds_id in minari.list_local_datasets():
         return ds_id
+    actions = actions_file(dataset, args)
+    if actions.exists():  # the committed actions: the same dataset on every machine, no SAC run needed
+        from c2f_envs.datasets.locomotion import dataset_from_actions
+
+        print(f"dataset: {ds_id} from {actions} ...", flush=True)
+        dataset_from_actions(actions, ds_id)
+        return ds_id
     reference = Path(args.references) / task_of(dataset)
     if args.reference_steps:  # the task's SAC run, trained or resumed up to the budget (a no-op once there)
         import torch as th
@@ -108,6 +115,26 @@ def ensure_dataset(dataset: str, args: argparse.Namespace) -> str:
     print(f"dataset: {ds_id} from {reference} ...", flush=True)
     make_dataset(task_of(dataset), quality_of(dataset), n_steps=args.dataset_steps, reference=reference)
     return ds_id
+
+
+def actions_file(dataset: str, args: argparse.Namespace) -> Path:
+    """The committed action file of a dataset (:func:`c2f_envs.datasets.locomotion.save_actions`)."""
+    return Path(args.actions) / f"{dataset}.npz"
+
+
+def save_actions(args: argparse.Namespace) -> list[Path]:
+    """Write the action file of every dataset of the grids that is made here (replayed once to check it)."""
+    import minari
+
+    from c2f_envs.datasets.locomotion import save_actions as save
+
+    local = set(minari.list_local_datasets())
+    written = []
+    for dataset in sorted({d for _, d, _ in grids(args)}):
+        if dataset_id(dataset) in local:
+            written.append(save(dataset_id(dataset), actions_file(dataset, args)))
+            print(f"{dataset_id(dataset)} -> {written[-1]} ({written[-1].stat().st_size / 1e6:.1f} MB)", flush=True)
+    return written
 
 
 def grids(args: argparse.Namespace) -> list[tuple[str, str, str]]:
@@ -365,6 +392,14 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--bottom30", default="hopper-medium-replay", help="the dataset of the bottom-30%% grid ('' none)")
     p.add_argument("--runs", default="runs/arsq_protocol", help="the grids' folders")
     p.add_argument("--references", default="runs/locomotion", help="the SAC reference runs (train_reference)")
+    p.add_argument(
+        "--actions",
+        default=str(ROOT / "benchmarks" / "data" / "locomotion"),
+        help="the datasets' committed action files (<dataset>.npz): a missing dataset is made from its file first",
+    )
+    p.add_argument(
+        "--save-actions", action="store_true", help="write the action files of the datasets made here, run nothing"
+    )
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--results", default=str(RESULTS), help="where arsq_paper_protocol.{json,md} go")
@@ -410,6 +445,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{name}: {hours:.1f} lane-hours at {args.steps:,} steps x {len(args.seeds)} seeds")
         print(f"all grids: {cost['total_lane_hours']:.1f} lane-hours ({args.workers} lanes: "
               f"{cost['total_lane_hours'] / args.workers:.1f} h)")  # fmt: skip
+        return 0
+    if args.save_actions:
+        save_actions(args)
         return 0
     if args.snapshot_only:
         from sb3_c2f.benchmark import cli

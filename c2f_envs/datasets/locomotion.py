@@ -33,13 +33,16 @@ import json
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
 
 from c2f_episodes import Episode, EpisodeRecorder
 from c2f_episodes.storage import atomic_write
+
+if TYPE_CHECKING:
+    from c2f_envs.datasets import GradedDataset
 
 #: The Gymnasium ids with locomotion datasets.
 LOCOMOTION_TASKS = ("Hopper-v5", "HalfCheetah-v5", "Walker2d-v5")
@@ -316,6 +319,171 @@ def dataset_references(dataset_id: str) -> tuple[float, float]:
 
     metadata = minari.load_dataset(dataset_id).storage.metadata
     return float(metadata["ref_min_score"]), float(metadata["ref_max_score"])
+
+
+#: Version tag of the files written by :func:`save_actions`.
+ACTIONS_FORMAT = "c2f-locomotion-actions-v1"
+
+
+def episodes_digest(episodes: list[Episode]) -> str:
+    """SHA-256 of what a learner sees of ``episodes``: observations, actions, rewards, terminations, truncations
+    and reset seeds, episode by episode, in order."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for ep in episodes:
+        for key in ("observations", "actions", "rewards", "terminations", "truncations"):
+            a = np.ascontiguousarray(ep[key])
+            h.update(f"{key}:{a.dtype.str}:{a.shape}".encode())
+            h.update(a.tobytes())
+        h.update(f"seed:{ep.get('seed')}".encode())
+    return h.hexdigest()
+
+
+def _sb3_unscale(actions: np.ndarray, space: gym.spaces.Box) -> np.ndarray:
+    """The action SB3's off-policy loop sent to the env for a replay-buffer action: its ``unscale_action``, the
+    same float32 operations (an identity on [-1, 1] only up to rounding, which a chaotic rollout amplifies)."""
+    low, high = space.low, space.high
+    return low + (0.5 * (actions + 1.0) * (high - low))
+
+
+def _replay(data: dict[str, np.ndarray]) -> list[Episode]:
+    """The episodes that the arrays of an action file give when stepped through the simulator (the keys of
+    :func:`save_actions`: per episode ``lengths``, ``resets`` (-1: unseeded), ``seeds`` (-1: none) and ``ends``
+    (terminated, truncated at its last step); ``actions`` of every step; ``transform``; ``with_infos``)."""
+    env_id, actions, transform = data["env_id"].item(), data["actions"], data["transform"].item()
+    lengths, resets, seeds, ends = data["lengths"], data["resets"], data["seeds"], data["ends"]
+    env = gym.make(env_id)
+    assert isinstance(env.action_space, gym.spaces.Box)
+    executed = _sb3_unscale(actions, env.action_space) if transform == "sb3_unscale" else actions
+    episodes: list[Episode] = []
+    start = 0
+    try:
+        for i, (length, reset, seed, end) in enumerate(zip(lengths, resets, seeds, ends, strict=True)):
+            term_last, trunc_last = bool(end[0]), bool(end[1])
+            obs, _ = env.reset(seed=None if reset < 0 else int(reset))  # < 0: the env's generator goes on
+            recorder = EpisodeRecorder(obs, None if seed < 0 else int(seed))
+            for t in range(int(length)):
+                obs, reward, terminated, truncated, info = env.step(executed[start + t])
+                last = t == length - 1
+                if (terminated or truncated) and not last or last and bool(terminated) != bool(term_last):
+                    raise ValueError(
+                        f"{env_id}: episode {i} of the action file ends at step {t + 1} of {length} in this "
+                        "simulator (terminated or truncated where the dataset's did not): MuJoCo or Gymnasium here "
+                        "is not the one that made it; make the dataset again from its SAC run instead"
+                    )
+                truncated = truncated or (last and trunc_last)  # the dataset's cut at its size
+                recorder.add(obs, actions[start + t], float(reward), terminated, truncated, info)
+            episode = recorder.episode()
+            if not data["with_infos"]:
+                del episode["infos"]
+            episodes.append(episode)
+            start += int(length)
+    finally:
+        env.close()
+    return episodes
+
+
+def save_actions(dataset_id: str, path: str | Path, *, first_seed: int = 0) -> Path:
+    """Write a locomotion dataset as the actions that make it, checked to make it again here bit for bit.
+
+    A dataset made from a SAC run is only reproducible on one kind of CPU (the run's matrix products round
+    differently elsewhere, docs/datasets.md), but MuJoCo's rollouts are the same everywhere: so a dataset is kept
+    portably, and small, as its episodes' actions, reset seeds and end flags, and
+    :func:`dataset_from_actions` steps them through the simulator again. Episodes without a reset seed (the
+    ``medium-replay`` buffer: SB3 seeds the first reset with the run's seed, ``first_seed``, and later resets go on
+    with the env's generator) are replayed the same way, through SB3's action unscaling. The file (``.npz``)
+    holds the dataset's metadata and :func:`episodes_digest`; this function replays the actions once and raises
+    unless they give the dataset's episodes exactly.
+
+    :param dataset_id: a local Minari dataset made by :func:`c2f_envs.make_dataset` for a locomotion task
+    :param path: the file to write (atomically)
+    :param first_seed: the reset seed of the first unseeded episode (SAC's ``seed`` of the run)
+    :return: ``path``
+    """
+    import minari
+
+    from sb3_c2f.common.demos import load_minari
+
+    dataset = minari.load_dataset(dataset_id)
+    metadata = dataset.storage.metadata
+    env_id = dataset.env_spec.id if dataset.env_spec is not None else None
+    if env_id not in LOCOMOTION_TASKS or "ref_max_score" not in metadata:
+        raise ValueError(f"{dataset_id} is not a locomotion dataset of c2f_envs.make_dataset (env {env_id})")
+    info = json.loads(metadata["c2f_dataset"])
+    episodes = load_minari(dataset_id)
+    seeds = np.array([-1 if ep["seed"] is None else ep["seed"] for ep in episodes], dtype=np.int64)
+    if info["quality"] == "medium-replay":  # SB3's resets: the first with the run's seed, then unseeded
+        resets, transform = np.full(len(episodes), -1, dtype=np.int64), "sb3_unscale"
+        resets[0] = first_seed
+    elif (seeds >= 0).all():
+        resets, transform = seeds.copy(), "none"
+    else:
+        raise ValueError(f"{dataset_id}: episodes without a reset seed in a {info['quality']!r} dataset")
+    arrays: dict[str, np.ndarray] = {
+        "format": np.array(ACTIONS_FORMAT),
+        "env_id": np.array(env_id),
+        "dataset_id": np.array(dataset_id),
+        "metadata": np.array(
+            json.dumps(
+                {
+                    "algorithm_name": metadata.get("algorithm_name"),
+                    "description": metadata.get("description"),
+                    **{k: metadata[k] for k in ("c2f_dataset", "ref_min_score", "ref_max_score")},
+                }
+            )
+        ),
+        "actions": np.concatenate([ep["actions"] for ep in episodes]).astype(np.float32),
+        "lengths": np.array([len(ep["actions"]) for ep in episodes], dtype=np.int64),
+        "resets": resets,
+        "seeds": seeds,
+        "ends": np.array([[ep["terminations"][-1], ep["truncations"][-1]] for ep in episodes], dtype=bool),
+        "transform": np.array(transform),
+        "with_infos": np.array(bool(episodes[0].get("infos"))),
+        "digest": np.array(episodes_digest(episodes)),
+    }
+    if episodes_digest(_replay(arrays)) != arrays["digest"].item():
+        raise ValueError(
+            f"{dataset_id}: its actions do not give its episodes again on this machine (resets other than the "
+            "recorded ones: for medium-replay, a SAC run resumed from a checkpoint before its medium step started "
+            "its env again, which no reset seed records; train the run again in one go)"
+        )
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write(path, ".npz", lambda f: np.savez_compressed(f, **arrays))
+    return path
+
+
+def dataset_from_actions(path: str | Path, dataset_id: str | None = None, *, overwrite: bool = False) -> GradedDataset:
+    """Make the local Minari dataset that a :func:`save_actions` file holds, by stepping its actions through the
+    simulator; raises unless the episodes have the recorded digest (the dataset it was saved from, exactly).
+
+    :param path: the ``.npz`` file
+    :param dataset_id: the Minari id (default: the one it was saved from)
+    :param overwrite: replace an existing dataset of that id
+    """
+    from c2f_envs.datasets import GradedDataset, write_minari
+
+    with np.load(path, allow_pickle=False) as f:
+        data = {k: f[k] for k in f.files}
+    if data.get("format", np.array("")).item() != ACTIONS_FORMAT:
+        raise ValueError(f"{path}: not an action file of c2f_envs.datasets.locomotion.save_actions")
+    env_id, metadata = data["env_id"].item(), json.loads(data["metadata"].item())
+    episodes = _replay(data)
+    if episodes_digest(episodes) != data["digest"].item():
+        raise ValueError(
+            f"{path}: its actions give other episodes on this machine than the dataset they were saved from "
+            "(another MuJoCo or Gymnasium version?); make the dataset from its SAC run instead"
+        )
+    dataset_id = dataset_id or data["dataset_id"].item()
+    extra = {k: metadata[k] for k in ("c2f_dataset", "ref_min_score", "ref_max_score")}
+    extra["c2f_made_from_actions"] = Path(path).name
+    info = json.loads(metadata["c2f_dataset"])
+    written = write_minari(
+        dataset_id, env_id, episodes, {}, metadata["algorithm_name"], metadata["description"], extra, overwrite
+    )
+    references = (float(metadata["ref_min_score"]), float(metadata["ref_max_score"]))
+    return GradedDataset(dataset_id, written, env_id, info["quality"], episodes, references)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -54,7 +54,13 @@ def _planning_env(base: Any, control: str) -> Any:
     from c2f_envs.metaworld_env import MetaWorldC2FEnv
 
     # Planning copies run the sparse task: their termination on success is the planners' success signal.
-    kwargs = {**base.init_kwargs, "control": control, "obs": "state", "render_mode": None, "reward": "sparse"}
+    kwargs: dict[str, Any] = {
+        **base.init_kwargs,
+        "control": control,
+        "obs": "state",
+        "render_mode": None,
+        "reward": "sparse",
+    }
     return MetaWorldC2FEnv(**kwargs)
 
 

@@ -473,7 +473,8 @@ class RobosuitePlanner:
         self.limit = limit
         self.expert = EXPERTS[base.task]
         # The planning copy runs the sparse task: its termination on success is the planner's success signal.
-        self.env = RobosuiteC2FEnv(**{**base.init_kwargs, "obs": "state", "render_mode": None, "reward": "sparse"})
+        kwargs: dict[str, Any] = {**base.init_kwargs, "obs": "state", "render_mode": None, "reward": "sparse"}
+        self.env = RobosuiteC2FEnv(**kwargs)
         self.arm = Arm(self.env)
 
     def _run(self, seed: int, perturb: Perturbation | None) -> tuple[np.ndarray, bool]:

@@ -332,3 +332,66 @@ def test_paper_protocol_script_makes_the_dataset_runs_its_grid_and_summarises(ru
     printed = capsys.readouterr().out
     assert "restored 2 finished runs" in printed and "not restored" not in printed
     assert not list((tmp_path / "fresh" / "hopper-medium").glob("*/*/checkpoint*"))  # nothing trained here
+
+
+@pytest.mark.parametrize("quality", ["medium-expert", "medium-replay"])
+def test_action_file_makes_the_same_dataset_again(run, tmp_path, monkeypatch, quality):
+    """A dataset kept as its actions (portable: MuJoCo's rollouts are the same on every CPU, a SAC run is not)
+    is made again bit for bit, policy episodes (seeded resets) and the replay buffer's (SB3's unseeded resets
+    and action unscaling) alike; a file whose actions give other episodes is refused."""
+    from sb3_c2f.common.demos import load_minari
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    ds_id = f"c2f-test/hopper/{quality}-v0"
+    made = make_dataset(TASK, quality, n_steps=60, reference=run.folder, dataset_id=ds_id)
+    original = load_minari(ds_id)
+    assert len(original) > 1  # Hopper's early episodes end fast: several resets to replay
+    path = locomotion.save_actions(ds_id, tmp_path / "actions" / f"{quality}.npz")
+    with np.load(path) as f:
+        assert f["actions"].shape == (sum(len(ep["actions"]) for ep in original), 3)
+        assert f["transform"].item() == ("sb3_unscale" if quality == "medium-replay" else "none")
+    again = locomotion.dataset_from_actions(path, "c2f-test/hopper/again-v0")
+    assert again.references == made.references == locomotion.dataset_references("c2f-test/hopper/again-v0")
+    loaded = load_minari("c2f-test/hopper/again-v0")
+    assert locomotion.episodes_digest(loaded) == locomotion.episodes_digest(original)
+    for a, b in zip(loaded, original, strict=True):
+        for key in ("observations", "actions", "rewards", "terminations", "truncations"):
+            assert a[key].dtype == b[key].dtype and np.array_equal(a[key], b[key]), key
+        assert a["seed"] == b["seed"]
+    with pytest.raises(FileExistsError, match="overwrite=True"):
+        locomotion.dataset_from_actions(path, "c2f-test/hopper/again-v0")
+    with np.load(path) as f:
+        tampered = {k: f[k] for k in f.files}
+    tampered["actions"] = tampered["actions"] * np.float32(0.999)
+    np.savez(tmp_path / "tampered.npz", **tampered)
+    with pytest.raises(ValueError, match="other episodes on this machine|ends at step"):
+        locomotion.dataset_from_actions(tmp_path / "tampered.npz", "c2f-test/hopper/tampered-v0")
+    np.savez(tmp_path / "other.npz", actions=tampered["actions"])
+    with pytest.raises(ValueError, match="not an action file"):
+        locomotion.dataset_from_actions(tmp_path / "other.npz")
+
+
+def test_paper_protocol_saves_action_files_and_makes_missing_datasets_from_them(run, tmp_path, monkeypatch):
+    """``--save-actions`` writes ``<dataset>.npz`` for the datasets made here; on a machine without the dataset
+    (and without any SAC run) ``ensure_dataset`` makes it from that file, the same episodes."""
+    import minari
+    from conftest import load_benchmark_script
+
+    from sb3_c2f.common.demos import load_minari
+
+    script = load_benchmark_script("arsq_paper_protocol")
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    make_dataset(TASK, "medium", n_steps=60, reference=run.folder)
+    original = locomotion.episodes_digest(load_minari("c2f/hopper/medium-v0"))
+    common = ["--datasets", "hopper-medium", "hopper-medium-expert", "--bottom30", "",
+              "--actions", str(tmp_path / "actions")]  # fmt: skip
+    assert script.main([*common, "--save-actions"]) == 0
+    assert sorted(p.name for p in (tmp_path / "actions").iterdir()) == ["hopper-medium.npz"]  # only what is made
+    minari.delete_dataset("c2f/hopper/medium-v0")
+    args = script.parser().parse_args(
+        [*common, "--references", str(tmp_path / "no-sac-runs"), "--reference-steps", "0"]
+    )
+    assert script.ensure_dataset("hopper-medium", args) == "c2f/hopper/medium-v0"
+    assert locomotion.episodes_digest(load_minari("c2f/hopper/medium-v0")) == original
+    with pytest.raises(SystemExit, match="no SAC reference run"):  # no file, no run: the fix is named
+        script.ensure_dataset("hopper-medium-expert", args)
