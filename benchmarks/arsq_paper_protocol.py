@@ -5,7 +5,9 @@ The protocol, as the paper runs it (Liu et al. 2025, Sec. 5.1 and appendix; the 
 - Data: ``medium``, ``medium-replay`` and ``medium-expert`` of Gymnasium's ``Hopper-v5`` and ``HalfCheetah-v5``
   (``--walker`` adds ``Walker2d-v5``), made by D4RL's recipe from one SB3 SAC run per task of
   ``--reference-steps`` env steps (:mod:`c2f_envs.datasets.locomotion`, trained first where missing, resumable;
-  D4RL itself cannot be downloaded here). Every episode is BC data
+  D4RL itself cannot be downloaded here). A dataset with a committed action file (``--actions``,
+  ``benchmarks/data/locomotion/<dataset>.npz``, written by ``--save-actions``) is made from it instead: the same
+  episodes on every kind of CPU, where a SAC run is not the same (docs/datasets.md). Every episode is BC data
   (``--bc-data all``: the authors' ``demo_ratio: 100``), the rewards are Gymnasium's dense ones.
 - Methods: ``arsq``, ``cqn`` and ``bc`` with the per-dataset settings of ``zoo_configs/d4rl/<dataset>/`` (bins,
   BC weights, temperature, Bellman weight 1.0, CQN with 1-step returns; BC trained offline only).
@@ -27,14 +29,15 @@ Usage (from the repository root; every step resumes)::
     python benchmarks/arsq_paper_protocol.py --data-only --workers 1   # SAC runs and datasets only, one lane
     python benchmarks/arsq_paper_protocol.py --estimate 20             # ms per update, the grids' lane-hours
     python benchmarks/arsq_paper_protocol.py --describe                # results/locomotion_datasets.{json,md}
+    python benchmarks/arsq_paper_protocol.py --save-actions            # datasets made here -> their action files
 
 Each dataset's grid is the benchmark runner's (``<runs>/<dataset>/``: run folders, ``results.md``, figures); the
 summary goes to ``benchmarks/results/arsq_paper_protocol.{json,md}``. Run the grids from a git worktree pinned at
 one commit (each ``run.json`` records it). The grids take several sessions, which may run on different machines:
 ``--snapshot`` (``benchmarks/results/arsq_protocol/<grid>/``, committed) keeps each grid's reports, the digest of
 its data file (``runs/demos.json``) and its finished runs' small files. On a fresh machine the command makes the
-SAC runs and datasets again, then restores every finished run whose data has the recorded digest and runs the
-rest; a run whose data differs is not restored, and says so (it runs again on this machine's data).
+datasets again (from their action files), then restores every finished run whose data has the recorded digest and
+runs the rest; a run whose data differs is not restored, and says so (it runs again on this machine's data).
 """
 
 from __future__ import annotations

@@ -2,10 +2,11 @@
 # Start or resume the ARSQ paper-protocol grids (issue 24) in the background, on this machine or a fresh one.
 #
 # Two steps, both resumable, both on the two lanes:
-#   1. the data: each task's SAC reference run (trained or resumed from its last checkpoint up to 300,000 steps)
-#      and its three datasets, Hopper and HalfCheetah in two processes side by side (one torch thread each; the
-#      datasets live in ~/.minari and the SAC runs in $REF, outside the repository, so a fresh machine makes them
-#      again; another CPU makes other ones, and then the snapshot's runs go again: docs/datasets.md); then
+#   1. the data: each dataset made from its committed action file (benchmarks/data/locomotion/<dataset>.npz:
+#      the same episodes on every kind of CPU, checked against the digest it records), Hopper and HalfCheetah in
+#      two processes side by side (one torch thread each; the datasets live in ~/.minari, outside the repository,
+#      so a fresh machine makes them again); a dataset without a file comes from its task's SAC run, trained or
+#      resumed up to 300,000 steps in $REF (another CPU trains another run: docs/datasets.md); then
 #      locomotion_datasets.{json,md} in main's results;
 #   2. the grids: benchmarks/arsq_paper_protocol.py with two workers, which restores main's committed snapshot
 #      (benchmarks/results/arsq_protocol/) of the runs finished elsewhere on the same data, runs the rest and

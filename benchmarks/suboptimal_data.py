@@ -12,6 +12,7 @@ Usage (from the repository root)::
     python -m benchmarks.suboptimal_data                   # run the grid (resumable), then summarise
     python -m benchmarks.suboptimal_data --algos cqn --qualities mixed    # one lane of a split grid
     python -m benchmarks.suboptimal_data --summary-only    # summarise runs/ds_<quality> only
+    python -m benchmarks.suboptimal_data --snapshot-only   # keep the finished runs of a grid stopped mid-way
 
 The ARSQ paper's protocol (issue 24) is ``--reward dense --bc-data all``: the simulators' shaped rewards and
 every episode as BC data; its runs live in ``ds_<quality>_dense_all`` beside the sparse-reward ones.
@@ -81,9 +82,9 @@ def run_quality(args: argparse.Namespace, quality: str) -> int:
     restored first where this machine's dataset file has the digest they were made on, the snapshot written after
     (the grids span sessions, and a new machine keeps no ``runs/``)."""
     try:  # run as a script (python benchmarks/suboptimal_data.py) or as a module (python -m benchmarks....)
-        from _shared import restore_runs, snapshot
+        from _shared import restore_runs
     except ImportError:
-        from benchmarks._shared import restore_runs, snapshot
+        from benchmarks._shared import restore_runs
 
     from sb3_c2f.benchmark import cli
 
@@ -95,9 +96,24 @@ def run_quality(args: argparse.Namespace, quality: str) -> int:
         print(f"restored {restore_runs(dest, folder)} finished runs from {dest}", flush=True)
     code = benchmark_main(argv)
     if dest is not None:
-        kept = snapshot(folder, dest, cli.build_specs(cli.parser().parse_args(argv)))
-        print(f"snapshot: {kept} finished runs -> {dest}", flush=True)
+        save_snapshot(args, quality)
     return code
+
+
+def save_snapshot(args: argparse.Namespace, quality: str) -> int:
+    """Write one quality's snapshot (``--snapshot``/<run folder>) of the runs finished in its run folder."""
+    try:
+        from _shared import snapshot
+    except ImportError:
+        from benchmarks._shared import snapshot
+
+    from sb3_c2f.benchmark import cli
+
+    folder = run_folder(args, quality)
+    dest = Path(args.snapshot) / folder.name
+    kept = snapshot(folder, dest, cli.build_specs(cli.parser().parse_args(runner_argv(args, quality))))
+    print(f"snapshot: {kept} finished runs -> {dest}", flush=True)
+    return kept
 
 
 def dataset_success(out: Path, task: str, quality: str, episodes: int, reward: str = "sparse") -> float | None:
@@ -266,9 +282,19 @@ def main(argv: list[str] | None = None) -> int:
         help="folder of the grids' committed snapshot, restored before and written after each quality's grid "
         "(default: benchmarks/results/<out>_runs; '' none)",
     )
+    parser.add_argument(
+        "--snapshot-only",
+        action="store_true",
+        help="only write the snapshot of each quality's finished runs (a grid stopped mid-way keeps them)",
+    )
     args = parser.parse_args(argv)
     if args.snapshot is None:
         args.snapshot = str(RESULTS / f"{args.out}_runs")
+    if args.snapshot_only:
+        for quality in args.qualities:
+            if run_folder(args, quality).exists() and args.snapshot:
+                save_snapshot(args, quality)
+        return 0
     if not args.summary_only:
         for quality in args.qualities:
             if run_quality(args, quality) != 0:

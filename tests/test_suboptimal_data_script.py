@@ -131,3 +131,10 @@ def test_each_quality_grid_is_snapshotted_and_restored_on_a_fresh_runs_folder(sc
     assert script.main([*argv, "--runs", str(tmp_path / "there")]) == 0
     assert ran == [str(tmp_path / "here" / "ds_noisy")]  # restored there, not run again
     assert (tmp_path / "there" / "ds_noisy" / "cqn" / f"{TASKS[0].replace('/', '-')}_1" / "run.json").exists()
+    # --snapshot-only: a grid stopped mid-way keeps what finished (here: into a new snapshot folder), runs nothing.
+    only = ["--tasks", TASKS[0], "--qualities", "noisy", "mixed", "--algos", "cqn", "--seeds", "0",
+            "--runs", str(tmp_path / "there"), "--snapshot", str(tmp_path / "snap2"), "--snapshot-only"]  # fmt: skip
+    assert script.main(only) == 0
+    assert ran == [str(tmp_path / "here" / "ds_noisy")]
+    assert len(list((tmp_path / "snap2" / "ds_noisy" / "runs").glob("*/*/run.json"))) == 1
+    assert not (tmp_path / "snap2" / "ds_mixed").exists()  # no run folder there: nothing to keep
