@@ -8,7 +8,7 @@
 #      so a fresh machine makes them again); a dataset without a file comes from its task's SAC run, trained or
 #      resumed up to 300,000 steps in $REF (another CPU trains another run: docs/datasets.md); then
 #      locomotion_datasets.{json,md} in main's results;
-#   2. the grids: benchmarks/arsq_paper_protocol.py with two workers, which restores main's committed snapshot
+#   2. the grids: benchmarks/arsq_paper_protocol.py with $WORKERS workers, which restores main's committed snapshot
 #      (benchmarks/results/arsq_protocol/) of the runs finished elsewhere on the same data, runs the rest and
 #      writes the snapshot and the summary (benchmarks/results/arsq_paper_protocol.{json,md}) when it ends.
 # Both run with one code version, commit $PIN of main, from a git worktree at that commit, so that work on main
@@ -17,8 +17,8 @@
 #
 #     bash benchmarks/arsq_protocol_resume.sh       # WT=<worktree> OUT=<grids folder> REF=<SAC runs> LOG=<log> WAIT=1
 #
-# Defaults: WT=../wt_arsq, OUT=../runs/arsq_protocol, REF=../runs/locomotion (beside the checkout),
-# LOG=/tmp/arsq.log (the data step's two processes: $LOG.hopper, $LOG.halfcheetah). Check it with `tail $LOG` and
+# Defaults: WT=../wt_arsq, OUT=../runs/arsq_protocol, REF=../runs/locomotion (beside the checkout), WORKERS=2 (the
+# grids' lanes: 1 beside the Meta-World reruns, benchmarks/suboptimal_protocol_resume.sh), LOG=/tmp/arsq.log (the data step's two processes: $LOG.hopper, $LOG.halfcheetah). Check it with `tail $LOG` and
 # `python benchmarks/arsq_paper_protocol.py --runs $OUT --list`.
 set -euo pipefail
 
@@ -28,6 +28,7 @@ OUT=${OUT:-$(dirname "$ROOT")/runs/arsq_protocol}
 REF=${REF:-$(dirname "$ROOT")/runs/locomotion}
 LOG=${LOG:-/tmp/arsq.log}
 WAIT=${WAIT:-0}
+WORKERS=${WORKERS:-2}
 PIN=1538924
 
 if pgrep -f "[b]enchmarks/arsq_paper_protocol.py" >/dev/null; then
@@ -45,7 +46,7 @@ DATA="$PROTOCOL --data-only --workers 1 --threads 1"
 START="$DATA --datasets hopper-medium hopper-medium-replay hopper-medium-expert >>'$LOG.hopper' 2>&1 & \
 $DATA --datasets halfcheetah-medium halfcheetah-medium-replay halfcheetah-medium-expert --bottom30 '' \
 >>'$LOG.halfcheetah' 2>&1 & wait; $PROTOCOL --describe && \
-$PROTOCOL --runs '$OUT' --snapshot '$ROOT/benchmarks/results/arsq_protocol' --workers 2 --threads 1"
+$PROTOCOL --runs '$OUT' --snapshot '$ROOT/benchmarks/results/arsq_protocol' --workers $WORKERS --threads 1"
 if [ "$WAIT" = 1 ]; then
     START="while pgrep -f '[b]enchmarks/h2h_pixels.py --out' >/dev/null; do sleep 60; done; $START"
 fi
