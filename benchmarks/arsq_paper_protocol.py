@@ -195,7 +195,7 @@ def run_tiers(args: argparse.Namespace) -> None:
 
 def save_snapshot(args: argparse.Namespace, specs: list[Any]) -> int:
     """Each grid's reports, data digests and finished runs' small files in ``--snapshot``/<grid> (the datasets
-    themselves stay out: a fresh machine makes them again from the SAC runs, and restores only the runs whose data
+    themselves stay out: a fresh machine makes them again from their action files, and restores only the runs whose data
     has the recorded digest); returns the number of finished runs kept."""
     kept = 0
     for name, _, _ in grids(args):

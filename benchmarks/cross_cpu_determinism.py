@@ -7,7 +7,9 @@ in a fresh process under each candidate setting of the two knobs that choose the
 conditional numerical reproducibility: ``AVX2`` or ``COMPATIBLE`` code paths whatever the CPU) and
 ``ATEN_CPU_CAPABILITY`` (PyTorch's own vector kernels), and records a digest of the trained weights. Run it on two
 kinds of machine and compare the digests: a setting whose digest is the same on both is a candidate for making the
-datasets portable (then check it on a whole SAC run).
+datasets portable (then check it on a whole SAC run). Result (sessions 22 and 23): no setting gives the same
+digest on the Intel Xeon and the AMD EPYC; the datasets are kept portably as their actions instead
+(:func:`c2f_envs.datasets.locomotion.save_actions`).
 
 Usage::
 
