@@ -304,14 +304,39 @@ def describe(args: argparse.Namespace) -> dict[str, Any]:
             "references": list(refs), "normalised_score": ds.normalized_score,
         }  # fmt: skip
         folder = Path(args.references) / task_of(dataset)
-        if task_of(dataset) not in out["reference_runs"] and (folder / "progress.json").exists():
+        if task_of(dataset) in out["reference_runs"]:
+            continue
+        if (folder / "progress.json").exists():
             run = locomotion.ReferenceRun.read(folder)
             out["reference_runs"][task_of(dataset)] = {
                 "steps": run.steps, "random_return": run.random_return, "expert_step": run.expert_step,
                 "expert_return": run.expert_return, "medium_step": run.medium_step,
                 "evaluations": [list(e) for e in run.evaluations],
             }  # fmt: skip
+        else:  # made from its action file: the run as the dataset records it, its evaluations from the last record
+            out["reference_runs"][task_of(dataset)] = recorded_run(ds_id, Path(args.results), task_of(dataset))
     return out
+
+
+def recorded_run(ds_id: str, results: Path, task: str) -> dict[str, Any]:
+    """A dataset's SAC run as its metadata records it (steps, references, medium and expert checkpoints), with the
+    evaluations of ``locomotion_datasets.json`` where that file describes the same run (else None)."""
+    import json
+
+    import minari
+
+    metadata = minari.load_dataset(ds_id).storage.metadata
+    info = json.loads(metadata["c2f_dataset"])
+    run = {
+        "steps": info["sac_steps"], "random_return": float(metadata["ref_min_score"]),
+        "expert_step": info["expert_step"], "expert_return": float(metadata["ref_max_score"]),
+        "medium_step": info["medium_step"], "evaluations": None,
+    }  # fmt: skip
+    path = results / "locomotion_datasets.json"
+    before = json.loads(path.read_text()).get("reference_runs", {}).get(task) if path.exists() else None
+    if before and all(before.get(k) == v for k, v in run.items() if k != "evaluations"):
+        run["evaluations"] = before.get("evaluations")
+    return run
 
 
 def describe_markdown(record: dict[str, Any]) -> str:

@@ -278,6 +278,15 @@ def test_paper_protocol_describe_lists_the_datasets_made_and_their_sac_run(run, 
     sac = record["reference_runs"][TASK]
     assert (sac["medium_step"], sac["expert_step"]) == (run.medium_step, run.expert_step)
     assert "| `c2f/hopper/medium-v0` |" in (tmp_path / "locomotion_datasets.md").read_text()
+    # A machine that made the dataset from its action file has no SAC run: the run as the dataset records it, with
+    # the evaluations of the last record where that describes the same run.
+    elsewhere = [*argv[: argv.index("--references") + 1], str(tmp_path / "no-runs"), *argv[argv.index("--results") :]]
+    assert script.main(elsewhere) == 0
+    assert json.loads((tmp_path / "locomotion_datasets.json").read_text())["reference_runs"][TASK] == sac
+    (tmp_path / "locomotion_datasets.json").unlink()
+    assert script.main(elsewhere) == 0
+    recorded = json.loads((tmp_path / "locomotion_datasets.json").read_text())["reference_runs"][TASK]
+    assert recorded == {**sac, "evaluations": None}
 
 
 @pytest.mark.slow
