@@ -29,7 +29,7 @@ REF=${REF:-$(dirname "$ROOT")/runs/locomotion}
 LOG=${LOG:-/tmp/arsq.log}
 WAIT=${WAIT:-0}
 WORKERS=${WORKERS:-2}
-PIN=d34d425
+PIN=23d0268
 
 if pgrep -f "[b]enchmarks/arsq_paper_protocol.py" >/dev/null; then
     echo "the protocol is running already (pgrep -af arsq_paper_protocol)" >&2
