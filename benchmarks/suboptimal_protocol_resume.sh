@@ -3,8 +3,9 @@
 # fresh one.
 #
 # Two grids of benchmarks/suboptimal_data.py, one after the other: the ARSQ paper's protocol (dense rewards and
-# every episode as BC data: --reward dense --bc-data all, results suboptimal_data_dense_all.{json,md}) and the same
-# with sparse rewards (--bc-data all, suboptimal_data_sparse_all), so that both sit beside the first grid
+# every episode as BC data: --reward dense --bc-data all, results suboptimal_data_dense_all.{json,md}; only with
+# DENSE=1, see below) and the same with sparse rewards (--bc-data all, suboptimal_data_sparse_all), so that both sit
+# beside the first grid
 # (suboptimal_data.md: sparse rewards, successful episodes as BC data). Each grid restores main's committed
 # snapshot (benchmarks/results/<results>_runs/) first and writes it after each quality; `--snapshot-only` keeps the
 # finished runs of a grid stopped mid-way (the end-of-session step). The grids run with one code version, commit
@@ -34,8 +35,16 @@ fi
 pinned_worktree "$ROOT" "$WT" "$PIN" "Meta-World reruns"
 
 cd "$WT"
+# The dense grid waits for a fix (found in session 23): the Meta-World configs give CQN a C51 support of [-2, 2],
+# sized for sparse returns, and Meta-World's dense reward is 0-10 per step (discounted returns up to about 1,000),
+# which that support clips: its CQN runs would measure a broken critic. DENSE=1 runs it once a dense-reward config
+# sizes the support to those returns (the authors' D4RL CQN: [0, 4000]); until then only the sparse grid runs.
+PROTOCOLS=("sparse_all --reward sparse --bc-data all")
+if [ "${DENSE:-0}" = 1 ]; then
+    PROTOCOLS=("dense_all --reward dense --bc-data all" "${PROTOCOLS[@]}")
+fi
 START=""
-for protocol in "dense_all --reward dense --bc-data all" "sparse_all --reward sparse --bc-data all"; do
+for protocol in "${PROTOCOLS[@]}"; do
     name=${protocol%% *}
     flags="--runs '$OUT' ${protocol#* } --out suboptimal_data_$name"
     # The venv's editable install points at the main checkout: PYTHONPATH makes the worktree's code the one imported.
