@@ -15,7 +15,8 @@ Usage (from the repository root)::
     python -m benchmarks.suboptimal_data --snapshot-only   # keep the finished runs of a grid stopped mid-way
 
 The ARSQ paper's protocol (issue 24) is ``--reward dense --bc-data all``: the simulators' shaped rewards and
-every episode as BC data; its runs live in ``ds_<quality>_dense_all`` beside the sparse-reward ones.
+every episode as BC data; its runs live in ``ds_<quality>_dense_all`` beside the sparse-reward ones. Not yet with
+the packaged configs: their CQN support of [-2, 2] clips Meta-World's dense returns (docs/datasets.md).
 
 Runs live in ``<runs>/ds_<quality>`` (the runner's layout and reports); the summary goes to
 ``benchmarks/results/suboptimal_data.{json,md}``. A grid may span sessions on machines that do not keep ``runs/``:
