@@ -18,7 +18,8 @@
 #     bash benchmarks/arsq_protocol_resume.sh       # WT=<worktree> OUT=<grids folder> REF=<SAC runs> LOG=<log> WAIT=1
 #
 # Defaults: WT=../wt_arsq, OUT=../runs/arsq_protocol, REF=../runs/locomotion (beside the checkout), WORKERS=2 (the
-# grids' lanes: 1 beside the Meta-World reruns, benchmarks/suboptimal_protocol_resume.sh), LOG=/tmp/arsq.log (the data step's two processes: $LOG.hopper, $LOG.halfcheetah). Check it with `tail $LOG` and
+# grids' lanes: 1 beside the Meta-World reruns, benchmarks/suboptimal_protocol_resume.sh), LOG=/tmp/arsq.log (the
+# data step's two processes: $LOG.hopper, $LOG.halfcheetah). Check it with `tail $LOG` and
 # `python benchmarks/arsq_paper_protocol.py --runs $OUT --list`.
 set -euo pipefail
 

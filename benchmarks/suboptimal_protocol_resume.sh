@@ -5,8 +5,7 @@
 # Two grids of benchmarks/suboptimal_data.py, one after the other: the ARSQ paper's protocol (dense rewards and
 # every episode as BC data: --reward dense --bc-data all, results suboptimal_data_dense_all.{json,md}; only with
 # DENSE=1, see below) and the same with sparse rewards (--bc-data all, suboptimal_data_sparse_all), so that both sit
-# beside the first grid
-# (suboptimal_data.md: sparse rewards, successful episodes as BC data). Each grid restores main's committed
+# beside the first grid (suboptimal_data.md: sparse rewards, successful episodes as BC data). Each grid restores main's committed
 # snapshot (benchmarks/results/<results>_runs/) first and writes it after each quality; `--snapshot-only` keeps the
 # finished runs of a grid stopped mid-way (the end-of-session step). The grids run with one code version, commit
 # $PIN of main, from a git worktree at that commit; the summaries are written from main's checkout. Two lanes in
@@ -16,7 +15,7 @@
 #     bash benchmarks/suboptimal_protocol_resume.sh   # WT=<worktree> OUT=<runs folder> LOG=<log> WORKERS=<lanes>
 #
 # Defaults: WT=../wt_subopt, OUT=../runs/suboptimal, LOG=/tmp/subopt.log, WORKERS=2. Keep what finished:
-#     python benchmarks/suboptimal_data.py --runs $OUT --reward dense --bc-data all --out suboptimal_data_dense_all \
+#     python benchmarks/suboptimal_data.py --runs $OUT --reward sparse --bc-data all --out suboptimal_data_sparse_all \
 #         --snapshot-only
 set -euo pipefail
 
