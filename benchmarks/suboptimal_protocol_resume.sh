@@ -5,10 +5,10 @@
 # Two grids of benchmarks/suboptimal_data.py, one after the other: the ARSQ paper's protocol (dense rewards and
 # every episode as BC data: --reward dense --bc-data all, results suboptimal_data_dense_all.{json,md}; only with
 # DENSE=1, see below) and the same with sparse rewards (--bc-data all, suboptimal_data_sparse_all), so that both sit
-# beside the first grid (suboptimal_data.md: sparse rewards, successful episodes as BC data). Each grid restores main's committed
-# snapshot (benchmarks/results/<results>_runs/) first and writes it after each quality; `--snapshot-only` keeps the
-# finished runs of a grid stopped mid-way (the end-of-session step). The grids run with one code version, commit
-# $PIN of main, from a git worktree at that commit; the summaries are written from main's checkout. Two lanes in
+# beside the first grid (suboptimal_data.md: sparse rewards, successful episodes as BC data). Each grid restores
+# main's committed snapshot (benchmarks/results/<results>_runs/) first and writes it after each quality;
+# `--snapshot-only` keeps the finished runs of a grid stopped mid-way (the end-of-session step). The grids run with
+# one code version, commit $PIN of main, from a git worktree at that commit; the summaries are written from main's checkout. Two lanes in
 # all: WORKERS=1 beside the locomotion protocol's grid (WORKERS=1 bash benchmarks/arsq_protocol_resume.sh).
 # Usage, from the main checkout after `make setup`:
 #
