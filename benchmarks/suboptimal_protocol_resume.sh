@@ -8,8 +8,9 @@
 # beside the first grid (suboptimal_data.md: sparse rewards, successful episodes as BC data). Each grid restores
 # main's committed snapshot (benchmarks/results/<results>_runs/) first and writes it after each quality;
 # `--snapshot-only` keeps the finished runs of a grid stopped mid-way (the end-of-session step). The grids run with
-# one code version, commit $PIN of main, from a git worktree at that commit; the summaries are written from main's checkout. Two lanes in
-# all: WORKERS=1 beside the locomotion protocol's grid (WORKERS=1 bash benchmarks/arsq_protocol_resume.sh).
+# one code version, commit $PIN of main, from a git worktree at that commit; the summaries are written from main's
+# checkout. Two lanes in all: WORKERS=1 beside the locomotion protocol's grid (WORKERS=1 bash
+# benchmarks/arsq_protocol_resume.sh).
 # Usage, from the main checkout after `make setup`:
 #
 #     bash benchmarks/suboptimal_protocol_resume.sh   # WT=<worktree> OUT=<runs folder> LOG=<log> WORKERS=<lanes>
