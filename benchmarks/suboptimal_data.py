@@ -14,9 +14,10 @@ Usage (from the repository root)::
     python -m benchmarks.suboptimal_data --summary-only    # summarise runs/ds_<quality> only
     python -m benchmarks.suboptimal_data --snapshot-only   # keep the finished runs of a grid stopped mid-way
 
-The ARSQ paper's protocol (issue 24) is ``--reward dense --bc-data all``: the simulators' shaped rewards and
-every episode as BC data; its runs live in ``ds_<quality>_dense_all`` beside the sparse-reward ones. Not yet with
-the packaged configs: their CQN support of [-2, 2] clips Meta-World's dense returns (docs/datasets.md).
+The ARSQ paper's protocol (issue 24) is ``--reward dense --bc-data all --conf-dir zoo_configs/metaworld_dense``:
+the simulators' shaped rewards, every episode as BC data and the paper's dense-reward settings; its runs live in
+``ds_<quality>_dense_all`` beside the sparse-reward ones. Not with the packaged configs: their CQN support of
+[-2, 2] is sized for sparse returns, and CQN refuses Meta-World's dense returns on it (docs/datasets.md).
 
 Runs live in ``<runs>/ds_<quality>`` (the runner's layout and reports); the summary goes to
 ``benchmarks/results/suboptimal_data.{json,md}``. A grid may span sessions on machines that do not keep ``runs/``:
@@ -35,12 +36,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
 from c2f_envs.datasets import episode_success
 from sb3_c2f.benchmark import main as benchmark_main
 from sb3_c2f.benchmark import report
+from sb3_c2f.benchmark.algos import load_hyperparams
 from sb3_c2f.benchmark.cli import dataset_path
-from sb3_c2f.benchmark.runner import read_json
+from sb3_c2f.benchmark.runner import env_dir_name, read_json
 from sb3_c2f.common.demos import load_episodes
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -72,6 +75,7 @@ def runner_argv(args: argparse.Namespace, quality: str) -> list[str]:
         "--out", str(run_folder(args, quality)),
         "--reward", args.reward,
         *(["--bc-data", args.bc_data] if args.bc_data else []),
+        *(["--conf-dir", args.conf_dir] if args.conf_dir else []),
         "--workers", str(args.workers),
         "--threads", str(args.threads),
         "--no-progress",
@@ -176,11 +180,22 @@ def check_setting(run: report.RunData, args: argparse.Namespace, quality: str) -
         expected["bc_data"] = args.bc_data
     settings = read_json(run.run_dir / "run.json")["settings"]
     diff = {k: (settings.get(k), v) for k, v in expected.items() if settings.get(k) != v}
+    # The run's config entry as used (config.yml) against the one asked for (--conf-dir, else the packaged).
+    used = yaml.safe_load((run.run_dir / env_dir_name(run.task) / "config.yml").read_text())
+    asked = load_hyperparams(run.algo, run.task, args.conf_dir)
+    diff |= {k: (used.get(k), v) for k, v in asked.items() if k != "n_timesteps" and used.get(k) != v}
     if diff:
         changes = ", ".join(f"{k}: {a!r} there, {b!r} asked" for k, (a, b) in diff.items())
         raise ValueError(
             f"{run.run_dir} was made with another setting ({changes}): pass that setting, or another --runs"
         )
+
+
+def conf_dir_name(conf_dir: str) -> str:
+    """``conf_dir`` relative to the repository when it is inside it (the summary names no machine's paths)."""
+    path = Path(conf_dir).resolve()
+    root = Path(__file__).resolve().parent.parent
+    return str(path.relative_to(root)) if path.is_relative_to(root) else str(conf_dir)
 
 
 def summarise(args: argparse.Namespace) -> dict[str, Any]:
@@ -202,6 +217,7 @@ def summarise(args: argparse.Namespace) -> dict[str, Any]:
     per_algo = {a: [r["run_minutes"] for r in rows if r["algo"] == a] for a in args.algos}
     minutes = {a: float(np.mean(m)) for a, m in per_algo.items() if m}
     setting = {k: getattr(args, k) for k in ("tasks", "qualities", "algos", "reward", "bc_data", *DEFAULTS)}
+    setting["conf_dir"] = None if args.conf_dir is None else conf_dir_name(args.conf_dir)
     return {"setting": setting, "datasets": datasets, "aggregate": aggregate, "run_minutes": minutes, "runs": rows}
 
 
@@ -222,7 +238,8 @@ def markdown(summary: dict[str, Any], command: str) -> str:
         f"{s.get('reward', 'sparse').capitalize()} rewards; BC data: "
         f"{'every episode' if s.get('bc_data') == 'all' else s.get('bc_data') or 'each algorithm default'}. "
         "State observations, "
-        "the packaged zoo configs (faithful defaults). Per-seed values in brackets. Minutes per run (mean): "
+        + (f"the configs of `{s['conf_dir']}`" if s.get("conf_dir") else "the packaged zoo configs (faithful defaults)")
+        + ". Per-seed values in brackets. Minutes per run (mean): "
         + ", ".join(f"{a} {m:.1f}" for a, m in summary["run_minutes"].items())
         + ".",
         "",
@@ -273,6 +290,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs", default="runs", help="folder of the run folders ds_<quality>")
     parser.add_argument("--reward", choices=("sparse", "dense"), default="sparse", help="the tasks' reward")
     parser.add_argument("--bc-data", choices=("successes", "all"), default=None, help="BC data (default: each's)")
+    parser.add_argument(
+        "--conf-dir",
+        default=None,
+        help="folder of the <algo>.yml configs (default: the packaged zoo_configs; the dense-reward protocol: "
+        "zoo_configs/metaworld_dense)",
+    )
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--summary-only", action="store_true", help="only summarise the runs already there")

@@ -3,6 +3,7 @@
 import copy
 
 import numpy as np
+import pytest
 import torch as th
 from conftest import TINY, TinyImageEnv, grid_sample_shift
 from stable_baselines3.common.logger import configure
@@ -346,3 +347,19 @@ def test_critic_streams_start_orthogonal_and_heads_at_zero():
             assert th.allclose(rows @ rows.T, th.eye(rows.shape[0]), atol=1e-5)
     for head in (critic.advantage, critic.value):
         assert not head.weight.any() and not head.bias.any()
+
+
+def test_a_c51_support_the_demo_returns_lie_far_outside_is_refused():
+    # Dense rewards on the sparse support: the returns reach about 100x v_max and every target would be clipped.
+    demos = toy.fine_reach_demos(2)
+    dense = [{**ep, "rewards": np.full_like(ep["rewards"], 10.0)} for ep in demos]
+    with pytest.raises(ValueError, match=r"CQN's C51 support \(v_min, v_max\) \[-2, 2\] does not cover"):
+        CQN("MlpPolicy", "C2F/FineReach-v0", demonstrations=dense, **TINY)
+    model = CQN("MlpPolicy", "C2F/FineReach-v0", demonstrations=demos, **TINY)  # the sparse returns fit
+    rows = (model.replay_buffer.size(), model.replay_buffer.n_demo_rows)
+    assert rows[1] > 0
+    with pytest.raises(ValueError, match="Set v_min/v_max to cover the returns"):
+        model.add_demonstrations(dense)
+    assert (model.replay_buffer.size(), model.replay_buffer.n_demo_rows) == rows  # nothing of it added
+    # A scalar critic has no support to fit.
+    CQN("MlpPolicy", "C2F/FineReach-v0", demonstrations=dense, distributional=False, bc_loss="margin", **TINY)

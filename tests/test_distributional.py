@@ -2,10 +2,19 @@
 
 import math
 
+import numpy as np
 import pytest
 import torch as th
 
-from sb3_c2f.common.distributional import LOGSUMEXP_FLOOR, expectation, floored_logsumexp, make_support, project
+from sb3_c2f.common.distributional import (
+    LOGSUMEXP_FLOOR,
+    check_support,
+    expectation,
+    floored_logsumexp,
+    make_support,
+    project,
+    returns_to_go,
+)
 
 
 def test_projection_conserves_mass():
@@ -66,3 +75,33 @@ def test_floored_logsumexp_is_logsumexp_without_subnormals(dtype):
     assert far.any() and th.all(grad_floored[far] == 0)
     keepdim = floored_logsumexp(x, dim=-1, keepdim=True)
     assert keepdim.shape == (64, 3, 1) and th.equal(keepdim.squeeze(-1), plain)
+
+
+def _loop_returns(rewards, gamma):
+    out, acc = [], 0.0
+    for r in reversed(rewards):
+        acc = r + gamma * acc
+        out.append(acc)
+    return out[::-1]
+
+
+@pytest.mark.parametrize("length", [1, 7, 256, 257, 600])
+def test_returns_to_go_equal_the_backward_recursion(length):
+    rewards = np.random.default_rng(length).normal(size=length)
+    np.testing.assert_allclose(returns_to_go(rewards, 0.99), _loop_returns(rewards, 0.99), rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(returns_to_go(rewards, 0.0), rewards)
+
+
+def _episode(rewards):
+    return {"rewards": np.asarray(rewards, dtype=np.float32)}
+
+
+def test_check_support_accepts_covered_returns_warns_near_and_refuses_far(recwarn):
+    check_support([_episode([0.0, 0.0, 1.0])], 0.99, -2.0, 2.0)  # a sparse success: G = 0.98, 0.99, 1
+    assert not recwarn.list
+    with pytest.warns(UserWarning, match=r"33.3% of their steps"):
+        check_support([_episode([0.0, 0.0, -3.0])], 0.5, -2.0, 2.0)  # G = -0.75, -1.5, -3: one step clipped
+    dense = [_episode(np.full(140, 10.0))]  # Meta-World's dense reward at its top for a whole episode
+    with pytest.raises(ValueError, match=r"\[-2, 2\] does not cover .* \[10, 755.1\].*v_max=756"):
+        check_support(dense, 0.99, -2.0, 2.0)
+    check_support(dense, 0.99, 0.0, 1000.0)

@@ -6,11 +6,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from conftest import load_benchmark_script
 
+from sb3_c2f.benchmark.algos import load_hyperparams
 from sb3_c2f.benchmark.cli import parser as runner_parser
 
 TASKS = ["C2F/MW-drawer-open-v3", "C2F/MW-button-press-v3"]
+DENSE_CONFIGS = Path(__file__).resolve().parent.parent / "zoo_configs" / "metaworld_dense"
 
 
 @pytest.fixture(scope="module")
@@ -19,9 +22,12 @@ def script():
 
 
 def _fake_run(out: Path, task: str, algo: str, seed: int, success: list[float], finished: bool = True) -> None:
-    """A run folder as the runner leaves it: run.json and evaluations.npz (4 eval episodes, steps 0/250/500)."""
+    """A run folder as the runner leaves it: run.json, evaluations.npz (4 eval episodes, steps 0/250/500) and the
+    config entry it used (the packaged one)."""
     run_dir = out / algo / f"{task.replace('/', '-')}_{seed + 1}"
-    run_dir.mkdir(parents=True)
+    (run_dir / task.replace("/", "-")).mkdir(parents=True)
+    config = {**load_hyperparams(algo, task), "n_timesteps": 500}
+    (run_dir / task.replace("/", "-") / "config.yml").write_text(yaml.safe_dump(config))
     settings = {"task": task, "algo": algo, "seed": seed, "steps": 500, "eval_every": 250, "eval_episodes": 4,
                 "pretrain": 750, "demos": f"{task.replace('/', '-')}_noisy_4.npz"}  # fmt: skip
     (run_dir / "run.json").write_text(json.dumps({"settings": settings, "status": "finished" if finished else "x"}))
@@ -40,15 +46,16 @@ def _fake_run(out: Path, task: str, algo: str, seed: int, success: list[float], 
 
 def test_runner_argv_is_a_valid_runner_command(script):
     args = argparse.Namespace(tasks=TASKS, algos=["arsq", "cqn"], runs="runs", workers=1, threads=1, reward="sparse",
-                              bc_data=None, **script.DEFAULTS)  # fmt: skip
+                              bc_data=None, conf_dir=None, **script.DEFAULTS)  # fmt: skip
     parsed = runner_parser().parse_args(script.runner_argv(args, "mixed"))
     assert (parsed.dataset, parsed.demos, parsed.pretrain, parsed.steps) == ("mixed", 50, 750, 500)
     assert parsed.out == str(Path("runs") / "ds_mixed") and parsed.seeds == [0, 1] and parsed.tasks == TASKS
     assert (parsed.reward, parsed.bc_data) == ("sparse", None)
     # The ARSQ paper's protocol (issue 24): dense rewards, every episode as BC data, its own run folders.
-    paper = argparse.Namespace(**{**vars(args), "reward": "dense", "bc_data": "all"})
+    paper = argparse.Namespace(**{**vars(args), "reward": "dense", "bc_data": "all", "conf_dir": "zoo_configs/d"})
     parsed = runner_parser().parse_args(script.runner_argv(paper, "mixed"))
     assert (parsed.reward, parsed.bc_data, parsed.out) == ("dense", "all", str(Path("runs") / "ds_mixed_dense_all"))
+    assert parsed.conf_dir == "zoo_configs/d"
 
 
 def test_summary_pairs_runs_and_computes_offline_and_final(script, tmp_path, monkeypatch):
@@ -89,6 +96,9 @@ def test_summary_pairs_runs_and_computes_offline_and_final(script, tmp_path, mon
     assert f"| noisy | {TASKS[0]} | 50% | 50% (50%) | 100% (100%) | 25% (25%) | 50% (50%) |" in text
     with pytest.raises(ValueError, match=r"another setting \(pretrain: 750 there, 1000 asked\)"):
         script.main(["--summary-only", "--runs", str(tmp_path), *small, "--pretrain", "1000"])
+    # Runs made with the packaged configs are not the dense-reward configs' runs (the config entries differ).
+    with pytest.raises(ValueError, match=r"another setting \(.*levels: None there, 1 asked"):
+        script.main(["--summary-only", "--runs", str(tmp_path), *small, "--conf-dir", str(DENSE_CONFIGS)])
 
 
 def test_each_quality_grid_is_snapshotted_and_restored_on_a_fresh_runs_folder(script, tmp_path, monkeypatch):

@@ -7,12 +7,18 @@ serves ARSQ's soft advantages (Liu et al., 2025, eq. 16).
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
 import torch as th
 
 #: How far below a row's maximum :func:`floored_logsumexp` raises its inputs. ``exp(-50) = 2e-22`` is
 #: far below the rounding of a sum that holds ``exp(0) = 1`` (fp32 and fp64 alike), while the
 #: probabilities and gradients it forms stay clear of the subnormal range (below 1.2e-38 in fp32).
 LOGSUMEXP_FLOOR = 50.0
+_RTG_BLOCK = 256
 
 
 def floored_logsumexp(x: th.Tensor, dim: int = -1, keepdim: bool = False, floor: float = LOGSUMEXP_FLOOR) -> th.Tensor:
@@ -85,3 +91,59 @@ def project(
     out.scatter_add_(-1, lower, probs * (1.0 - frac_upper))
     out.scatter_add_(-1, upper, probs * frac_upper)
     return out
+
+
+def returns_to_go(rewards: np.ndarray, gamma: float) -> np.ndarray:
+    """Discounted returns ``G_t = sum_{k >= t} gamma^(k - t) r_k`` of one episode (float64, one linear filter).
+
+    For an episode cut by a time limit ``G_t`` lacks the bootstrapped tail, so it is a lower bound of the value
+    for non-negative rewards: enough to show that a support is too small, never that it is large enough.
+    """
+    r = np.asarray(rewards, dtype=np.float64).reshape(-1)
+    if gamma == 0:
+        return r.copy()
+    out = np.empty_like(r)
+    tail = 0.0  # G at the start of the block after the current one
+    # G_t = sum_{k >= t} gamma^k r_k / gamma^t within a block; blocks of 256 keep gamma^k clear of underflow
+    for end in range(len(r), 0, -_RTG_BLOCK):
+        start = max(end - _RTG_BLOCK, 0)
+        powers = gamma ** np.arange(end - start, dtype=np.float64)
+        block = np.cumsum((r[start:end] * powers)[::-1])[::-1] / powers
+        out[start:end] = block + tail * gamma ** (end - start - np.arange(end - start))
+        tail = out[start]
+    return out
+
+
+def check_support(
+    episodes: Sequence[Mapping[str, Any]], gamma: float, v_min: float, v_max: float, what: str = "The C51 support"
+) -> None:
+    """Refuse a C51 support that the episodes' discounted returns lie far outside of.
+
+    :func:`project` clips every target to ``[v_min, v_max]``: returns beyond it are learnt as the edge atom, so a
+    support sized for sparse rewards (``[-2, 2]``) under a dense reward (Meta-World's 0-10 per step) gives a critic
+    that cannot rank actions, and no error. A return more than the support's width outside it raises; one outside
+    by less warns, with the share of steps it concerns (the authors' D4RL support ``[0, 4000]`` clips the few
+    negative returns of early HalfCheetah episodes, for one).
+
+    :param episodes: Minari-layout episodes (``rewards`` are read)
+    :param gamma: the discount of the returns
+    :raises ValueError: naming the returns' range, the support and the fix (``v_min``/``v_max``)
+    """
+    if not episodes:
+        return
+    g = np.concatenate([returns_to_go(ep["rewards"], gamma) for ep in episodes])
+    low, high = float(g.min()), float(g.max())
+    width = v_max - v_min
+    message = (
+        f"{what} [{v_min:g}, {v_max:g}] does not cover the demonstrations' discounted returns (gamma={gamma:g}), "
+        f"which range over [{low:.4g}, {high:.4g}]"
+    )
+    if low < v_min - width or high > v_max + width:
+        raise ValueError(
+            f"{message}: the critic would learn clipped targets. Set v_min/v_max to cover the returns (e.g. "
+            f"v_min={min(v_min, np.floor(low)):g}, v_max={max(v_max, np.ceil(high)):g}; with dense rewards the "
+            f"value can reach max reward / (1 - gamma))"
+        )
+    outside = float(np.mean((g < v_min) | (g > v_max)))
+    if outside > 0:
+        warnings.warn(f"{message}: {outside:.1%} of their steps get clipped targets", stacklevel=3)

@@ -331,8 +331,13 @@ class C2FOffPolicyAlgorithm(SafeSaving):
             actions = check_actions(ep["actions"], self.action_space, i)
             obs = match_observations(ep["observations"], self.observation_space, i, frame_stack=frame_stack)
             prepared.append({**ep, "observations": obs, "actions": self.policy.scale_action(actions)})
+        self._check_demonstrations(prepared)
         self.replay_buffer.add_episodes(prepared, as_demos=as_demos)
         return len(prepared)
+
+    def _check_demonstrations(self, episodes: list[Episode]) -> None:
+        """Refuse episodes that fit the spaces but not the algorithm's settings (CQN: its C51 support);
+        called by :meth:`add_demonstrations` after the layout and space checks. Nothing to check here."""
 
     # --- acting -------------------------------------------------------------------------------
     def _sample_action(

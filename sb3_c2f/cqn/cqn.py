@@ -15,7 +15,8 @@ from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
 from sb3_c2f.common.buffers import DemoReplayBufferSamples
-from sb3_c2f.common.distributional import expectation, project
+from sb3_c2f.common.demos import Episode
+from sb3_c2f.common.distributional import check_support, expectation, project
 from sb3_c2f.common.losses import fosd_loss, margin_loss
 from sb3_c2f.common.off_policy import C2FOffPolicyAlgorithm
 from sb3_c2f.cqn.policies import CnnPolicy, CQNCritic, CQNPolicy, MlpPolicy, MultiInputPolicy, gather_bins
@@ -192,6 +193,12 @@ class CQN(C2FOffPolicyAlgorithm):
             assert probs is not None
             total = total + fosd_loss(probs, demo_idx).sum() / n_terms
         return total
+
+    def _check_demonstrations(self, episodes: list[Episode]) -> None:
+        # A C51 support the returns lie far outside of clips every target: refuse it (check_support).
+        policy = self.policy
+        if policy.distributional:
+            check_support(episodes, self.gamma, policy.v_min, policy.v_max, what="CQN's C51 support (v_min, v_max)")
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "critic", "critic_target"]
