@@ -1,11 +1,12 @@
-"""ARSQ against CQN (and SAC) on the graded suboptimal datasets: offline success, then online success.
+"""ARSQ against CQN (and SAC, and plain BC) on the graded suboptimal datasets: offline success, then online success.
 
 The ARSQ paper's claim (its D4RL experiments: medium, medium-replay, medium-expert): ARSQ beats CQN when optimal
 data is not predominant, and by most on mixtures. Here the datasets are ``c2f_envs.dataset_episodes``
 of our scripted experts (``noisy``, ``mixed``, ``replay``; see docs/datasets.md). Every algorithm gets the
 same episodes through the benchmark runner's offline-to-online recipe (``--dataset``): ``--pretrain``
 updates on the dataset, an evaluation at step 0 (the *offline* success), then ``--steps`` online env steps
-(the *final* success is the last evaluation).
+(the *final* success is the last evaluation). ``bc`` (plain BC, :class:`sb3_c2f.baselines.BC`) is fitted to the
+same episodes for the same ``--pretrain`` updates and does not learn online: the control RL has to beat.
 
 Usage (from the repository root)::
 
@@ -49,7 +50,7 @@ from sb3_c2f.common.demos import load_episodes
 RESULTS = Path(__file__).resolve().parent / "results"
 TASKS = ("C2F/MW-drawer-open-v3", "C2F/MW-button-press-v3", "C2F/MW-door-open-v3", "C2F/MW-pick-place-v3")
 QUALITIES = ("noisy", "mixed", "replay")
-ALGOS = ("arsq", "cqn", "sac")
+ALGOS = ("arsq", "cqn", "sac", "bc")  # bc: plain BC on the same episodes, the control RL has to beat
 # the budget of the grid quoted in the README (one session on a 2-core CPU): see ``--help``
 DEFAULTS = dict(demos=50, pretrain=750, steps=500, eval_every=250, eval_episodes=20, seeds=[0, 1])
 
@@ -229,7 +230,7 @@ def markdown(summary: dict[str, Any], command: str) -> str:
     s = summary["setting"]
     algos = s["algos"]
     lines = [
-        "# Suboptimal data: ARSQ vs CQN (and SAC) on the graded datasets",
+        "# Suboptimal data: ARSQ vs CQN (and SAC, BC) on the graded datasets",
         "",
         f"Command: `{command}`. {s['demos']} episodes per dataset (`c2f_envs.dataset_episodes`, reset seeds "
         f"0-{s['demos'] - 1}), {s['pretrain']:,} offline updates, then {s['steps']:,} online env steps; success of the "
