@@ -10,7 +10,8 @@
 # committed snapshot (benchmarks/results/<results>_runs/) first and writes it after each quality;
 # `--snapshot-only` keeps the finished runs of a grid stopped mid-way (the end-of-session step). Each grid runs
 # with one code version, a commit of main (SPARSE_PIN, DENSE_PIN: the dense grid needs the dense-reward configs
-# and CQN's support check, which came later), from a git worktree at that commit; the summaries are written from
+# and CQN's support check, which came later; plain BC runs in both, added to the sparse grid from its pinned
+# code), from a git worktree at that commit; the summaries are written from
 # main's checkout. Two lanes in all: WORKERS=1 beside the locomotion protocol's grid (WORKERS=1 bash
 # benchmarks/arsq_protocol_resume.sh).
 # Usage, from the main checkout after `make setup`:
@@ -32,7 +33,7 @@ LOG=${LOG:-/tmp/subopt.log}
 WORKERS=${WORKERS:-2}
 GRIDS=${GRIDS:-sparse dense}
 SPARSE_PIN=e93c72d
-DENSE_PIN=48f008f
+DENSE_PIN=b5e0381
 
 if pgrep -f "[b]enchmarks/suboptimal_data.py --runs $OUT" >/dev/null; then
     echo "the Meta-World reruns are running already (pgrep -af suboptimal_data)" >&2
@@ -48,7 +49,8 @@ for grid in $GRIDS; do
         *) echo "unknown grid $grid in GRIDS (sparse, dense)" >&2; exit 1 ;;
     esac
     pinned_worktree "$ROOT" "$wt" "$pin" "Meta-World $grid rerun"
-    flags="--runs '$OUT' $flags --out suboptimal_data_${grid}_all"
+    # plain BC named for the sparse grid's pinned code, which predates it as a default method
+    flags="--runs '$OUT' $flags --algos arsq cqn sac bc --out suboptimal_data_${grid}_all"
     # The venv's editable install points at the main checkout: PYTHONPATH makes the worktree's code the one imported.
     START="$START (cd '$wt' && PYTHONPATH='$wt' MUJOCO_GL=egl .venv/bin/python benchmarks/suboptimal_data.py $flags \
 --snapshot '$ROOT/benchmarks/results/suboptimal_data_${grid}_all_runs' --workers $WORKERS --threads 1); \
