@@ -1,0 +1,176 @@
+"""ARSQ's suboptimal-data claim, setting by setting: ARSQ against CQN and the other methods of every grid that
+tests it, with the paper's ratio beside ours (issue 24).
+
+The claim (Liu et al. 2025, Sec. 5.1): on D4RL, where the data are not expert, ARSQ reaches 1.62x CQN's score on
+average, about 2x with the bottom 30% of the episodes, and is ahead by most on the mixtures (medium-replay,
+medium-expert). This script runs nothing: it reads the summaries the grids write and puts them side by side:
+
+- ``suboptimal_data.json``: Meta-World, sparse rewards, successful episodes as BC data (the first grid);
+- ``suboptimal_data_sparse_all.json``: the same with every episode as BC data;
+- ``suboptimal_data_dense_all.json``: dense rewards, every episode as BC data, the paper's dense-reward settings;
+- ``arsq_paper_protocol.json``: the paper's D4RL protocol on the locomotion datasets made here.
+
+A summary not written yet is listed as missing. Each row is a quality (or dataset) at the end of its runs
+(``final``): the mean over the (task, seed) pairs that every method of its grid finished, ARSQ / CQN (the paper's
+kind of ratio), the paired ARSQ - CQN difference with its Student-t 95% interval, and the verdict: *ARSQ ahead*
+or *CQN ahead* where the interval excludes 0, else *level* (fewer than two pairs: no verdict). ``best other`` is the
+strongest of the grid's other methods (SAC, BC), so that a row also says whether either RL method beats plain BC.
+
+Usage (from the repository root)::
+
+    python benchmarks/arsq_claim.py      # -> benchmarks/results/arsq_claim.{json,md}
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+try:  # run as a script (python benchmarks/arsq_claim.py) or as a module (python -m benchmarks.arsq_claim)
+    from suboptimal_data import compare
+except ImportError:
+    from benchmarks.suboptimal_data import compare
+
+RESULTS = Path(__file__).resolve().parent / "results"
+#: The paper's ratios of ARSQ's mean score to CQN's (D4RL, its Sec. 5.1 and Fig. 5): over its nine datasets, and
+#: with the bottom 30% of each dataset's episodes. The paper gives no per-dataset ratio in numbers (Fig. 4 only).
+PAPER_RATIO = {"all": 1.62, "bottom30": 2.0}
+META_WORLD = (
+    ("suboptimal_data", "Meta-World, sparse rewards, successes as BC data"),
+    ("suboptimal_data_sparse_all", "Meta-World, sparse rewards, all episodes as BC data"),
+    ("suboptimal_data_dense_all", "Meta-World, dense rewards, all episodes as BC data, paper's settings"),
+)
+LOCOMOTION = ("arsq_paper_protocol", "Locomotion (D4RL-style), the paper's protocol")
+
+
+def _scaled(diff: dict[str, Any] | None, scale: float) -> dict[str, Any] | None:
+    return None if diff is None else {"mean": scale * diff["mean"], "ci95": [scale * x for x in diff["ci95"]]}
+
+
+def verdict(agg: dict[str, Any]) -> str:
+    """``ARSQ ahead``, ``CQN ahead`` or ``level`` from the interval of the paired difference (``-``: none)."""
+    diff = agg.get("arsq_minus_cqn")
+    if agg.get("pairs", 0) < 2 or diff is None or not all(math.isfinite(x) for x in diff["ci95"]):
+        return "-"
+    low, high = diff["ci95"]
+    return "ARSQ ahead" if low > 0 else "CQN ahead" if high < 0 else "level"
+
+
+def row(setting: str, part: str, agg: dict[str, Any], scale: float, paper: float | None) -> dict[str, Any]:
+    """One line of the table from a grid's ``compare`` output (success rates: ``scale`` 100; scores: 1)."""
+    means = agg.get("mean") or {}
+    others = {a: m for a, m in means.items() if a not in ("arsq", "cqn") and m is not None}
+    best = max(others, key=lambda a: others[a]) if others else None
+    diff = agg.get("arsq_minus_cqn")
+    return {
+        "setting": setting,
+        "part": part,
+        "pairs": agg.get("pairs", 0),
+        "arsq": None if means.get("arsq") is None else scale * means["arsq"],
+        "cqn": None if means.get("cqn") is None else scale * means["cqn"],
+        "best_other": None if best is None else {"algo": best, "mean": scale * others[best]},
+        "arsq_over_cqn": agg.get("arsq_over_cqn"),
+        "paper_ratio": paper,
+        "arsq_minus_cqn": None
+        if diff is None
+        else {"mean": scale * diff["mean"], "ci95": [scale * x for x in diff["ci95"]]},
+        "verdict": verdict(agg),
+    }
+
+
+def collect(results: Path) -> tuple[list[dict[str, Any]], list[str]]:
+    """The table's rows from the summaries found in ``results``, and the names of those not found."""
+    rows: list[dict[str, Any]] = []
+    missing: list[str] = []
+    for name, setting in META_WORLD:
+        path = results / f"{name}.json"
+        if not path.exists():
+            missing.append(name)
+            continue
+        summary = json.loads(path.read_text())
+        for quality, phases in summary["aggregate"].items():
+            rows.append(row(setting, quality, phases["final"], 100.0, None))
+        # the three qualities pooled (a pair: quality, task and seed), the paper's kind of average
+        pooled = [{**r, "task": f"{r['quality']}/{r['task']}"} for r in summary["runs"]]
+        rows.append(
+            row(setting, "pooled", compare(pooled, summary["setting"]["algos"], "final"), 100.0, PAPER_RATIO["all"])
+        )
+    name, setting = LOCOMOTION
+    path = results / f"{name}.json"
+    if not path.exists():
+        missing.append(name)
+        return rows, missing
+    summary = json.loads(path.read_text())
+    for grid, agg in summary["grids"].items():
+        rows.append(row(setting, grid, agg, 1.0, None))  # normalised scores are in percent already
+    for pool, agg in summary.get("pooled", {}).items():
+        rows.append(row(setting, f"pooled ({pool})", agg, 1.0, PAPER_RATIO.get(pool)))
+    return rows, missing
+
+
+def _num(x: float | None, unit: str = "") -> str:
+    return "-" if x is None else f"{x:.0f}{unit}"
+
+
+def _ratio(x: float | None) -> str:
+    return "-" if x is None else f"{x:.2f}x"
+
+
+def markdown(rows: list[dict[str, Any]], missing: list[str]) -> str:
+    lines = [
+        "# ARSQ's suboptimal-data claim, setting by setting",
+        "",
+        "Command: `python benchmarks/arsq_claim.py` (reads the grids' summaries, runs nothing). Final success (%) on",
+        "Meta-World, final D4RL-normalised score on locomotion; means over the (task, seed) pairs every method of the",
+        "grid finished; ARSQ - CQN paired, Student-t 95% interval; verdict where the interval excludes 0. The paper's",
+        f"ratio: {PAPER_RATIO['all']}x over its nine D4RL datasets, {PAPER_RATIO['bottom30']}x with their bottom 30%",
+        "(it gives none per dataset or for Meta-World).",
+        "",
+        "| setting | quality | pairs | ARSQ | CQN | best other | ARSQ / CQN | paper | ARSQ - CQN [95% CI] | verdict |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        unit = "%" if r["setting"].startswith("Meta-World") else ""
+        best = r["best_other"]
+        diff = r["arsq_minus_cqn"]
+        diff_text = (
+            "-"
+            if diff is None or r["pairs"] < 2
+            else f"{diff['mean']:+.0f} [{diff['ci95'][0]:+.0f}, {diff['ci95'][1]:+.0f}]"
+        )
+        cells = [
+            r["setting"],
+            r["part"],
+            str(r["pairs"]),
+            _num(r["arsq"], unit),
+            _num(r["cqn"], unit),
+            "-" if best is None else f"{best['algo']} {_num(best['mean'], unit)}",
+            _ratio(r["arsq_over_cqn"]),
+            _ratio(r["paper_ratio"]),
+            diff_text,
+            r["verdict"],
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    if missing:
+        lines += ["", "Not written yet (their grids have not finished): " + ", ".join(f"`{m}.json`" for m in missing)]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--results", default=str(RESULTS), help="folder of the summaries, and of the output")
+    args = parser.parse_args(argv)
+    results = Path(args.results)
+    rows, missing = collect(results)
+    (results / "arsq_claim.json").write_text(json.dumps({"rows": rows, "missing": missing}, indent=1) + "\n")
+    text = markdown(rows, missing)
+    (results / "arsq_claim.md").write_text(text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,54 @@
+"""benchmarks/arsq_claim.py: the claim's table from the grids' summaries (exact values, verdicts, missing grids)."""
+
+import json
+
+import pytest
+from conftest import load_benchmark_script
+
+
+@pytest.fixture(scope="module")
+def script():
+    return load_benchmark_script("arsq_claim")
+
+
+def _runs(quality: str, finals: dict[str, list[float]]) -> list[dict]:
+    """Summary rows of one seed per task and method (``finals[algo]``: each task's final success)."""
+    return [
+        {"quality": quality, "task": f"T{i}", "seed": 0, "algo": algo, "final": value}
+        for algo, values in finals.items()
+        for i, value in enumerate(values)
+    ]
+
+
+def test_table_pools_qualities_gives_verdicts_and_names_missing_grids(script, tmp_path):
+    compare = script.compare
+    runs = _runs("noisy", {"arsq": [0.5, 0.7, 0.6], "cqn": [0.2, 0.3, 0.25], "bc": [0.6, 0.1, 0.35]})
+    runs += _runs("mixed", {"arsq": [0.1, 0.2, 0.15], "cqn": [0.4, 0.6, 0.5], "bc": [0.9, 0.9, 0.9]})
+    algos = ["arsq", "cqn", "bc"]
+    aggregate = {
+        q: {"final": compare([r for r in runs if r["quality"] == q], algos, "final")} for q in ("noisy", "mixed")
+    }
+    summary = {"aggregate": aggregate, "runs": runs, "setting": {"algos": algos}}
+    (tmp_path / "suboptimal_data_sparse_all.json").write_text(json.dumps(summary))
+    assert script.main(["--results", str(tmp_path)]) == 0
+    out = json.loads((tmp_path / "arsq_claim.json").read_text())
+    rows = {r["part"]: r for r in out["rows"]}
+    assert set(rows) == {"noisy", "mixed", "pooled"}
+    noisy, mixed, pooled = rows["noisy"], rows["mixed"], rows["pooled"]
+    # noisy: ARSQ +0.3, +0.4 and +0.35 over CQN, an interval above 0; mixed: the same below
+    assert noisy["arsq"] == pytest.approx(60) and noisy["cqn"] == pytest.approx(25)
+    assert noisy["verdict"] == "ARSQ ahead" and mixed["verdict"] == "CQN ahead"
+    assert noisy["best_other"] == {"algo": "bc", "mean": pytest.approx(35)}
+    assert noisy["arsq_over_cqn"] == pytest.approx(0.6 / 0.25) and noisy["paper_ratio"] is None
+    assert pooled["pairs"] == 6 and pooled["paper_ratio"] == 1.62
+    assert pooled["arsq"] == pytest.approx(37.5) and pooled["cqn"] == pytest.approx(37.5)
+    assert pooled["verdict"] == "level" and pooled["arsq_minus_cqn"]["mean"] == pytest.approx(0)
+    assert out["missing"] == ["suboptimal_data", "suboptimal_data_dense_all", "arsq_paper_protocol"]
+    text = (tmp_path / "arsq_claim.md").read_text()
+    assert "| noisy | 3 | 60% | 25% | bc 35% | 2.40x | - | +35 [+23, +47] | ARSQ ahead |" in text
+    assert "`suboptimal_data.json`, `suboptimal_data_dense_all.json`, `arsq_paper_protocol.json`" in text
+
+
+def test_fewer_than_two_pairs_give_no_verdict(script):
+    agg = script.compare(_runs("noisy", {"arsq": [1.0], "cqn": [0.0]}), ["arsq", "cqn"], "final")
+    assert agg["pairs"] == 1 and script.verdict(agg) == "-"
