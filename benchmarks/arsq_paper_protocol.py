@@ -286,6 +286,7 @@ def describe(args: argparse.Namespace) -> dict[str, Any]:
     import minari
 
     from c2f_envs.datasets import GradedDataset, episode_return, locomotion
+    from sb3_c2f.benchmark import algos
     from sb3_c2f.common.demos import load_minari
 
     local = set(minari.list_local_datasets())
@@ -296,12 +297,14 @@ def describe(args: argparse.Namespace) -> dict[str, Any]:
             continue
         refs = locomotion.dataset_references(ds_id)
         ds = GradedDataset(ds_id, None, task_of(dataset), quality_of(dataset), load_minari(ds_id), refs)
+        task, conf = task_of(dataset), Path(args.conf_root) / dataset
         returns = [episode_return(ep) for ep in ds.episodes]
         out["datasets"][dataset] = {
             "id": ds_id, "episodes": len(ds.episodes),
             "transitions": int(sum(len(ep["actions"]) for ep in ds.episodes)), "return_mean": ds.mean_return,
             "return_min": min(returns), "return_max": max(returns),
             "references": list(refs), "normalised_score": ds.normalized_score,
+            "cqn_support": support_coverage(ds.episodes, algos.load_hyperparams("cqn", task, conf)),
         }  # fmt: skip
         folder = Path(args.references) / task_of(dataset)
         if task_of(dataset) in out["reference_runs"]:
@@ -316,6 +319,22 @@ def describe(args: argparse.Namespace) -> dict[str, Any]:
         else:  # made from its action file: the run as the dataset records it, its evaluations from the last record
             out["reference_runs"][task_of(dataset)] = recorded_run(ds_id, Path(args.results), task_of(dataset))
     return out
+
+
+def support_coverage(episodes: list[Any], cqn: dict[str, Any]) -> dict[str, Any]:
+    """The episodes' discounted returns-to-go (at CQN's discount) against its config's C51 support: their range and
+    the share of steps outside it, whose targets the C51 projection clips (the authors' [0, 4000] has no room for
+    the negative returns of a HalfCheetah that runs backwards)."""
+    import numpy as np
+
+    from sb3_c2f.common.distributional import returns_to_go
+
+    gamma, v_min, v_max = float(cqn.get("gamma", 0.99)), float(cqn["v_min"]), float(cqn["v_max"])
+    g = np.concatenate([returns_to_go(ep["rewards"], gamma) for ep in episodes])
+    return {
+        "gamma": gamma, "support": [v_min, v_max], "return_to_go_min": float(g.min()),
+        "return_to_go_max": float(g.max()), "share_outside": float(np.mean((g < v_min) | (g > v_max))),
+    }  # fmt: skip
 
 
 def recorded_run(ds_id: str, results: Path, task: str) -> dict[str, Any]:
@@ -345,13 +364,22 @@ def describe_markdown(record: dict[str, Any]) -> str:
         "",
         f"`{record['meta']['command']}` at {record['meta']['commit'][:7]}.",
         "",
-        "| dataset | episodes | transitions | mean return (min, max) | normalised score |",
-        "|---|---|---|---|---|",
+        "Discounted returns: each step's return-to-go at CQN's discount, against its config's C51 support (targets "
+        "outside it are clipped).",
+        "",
+        "| dataset | episodes | transitions | mean return (min, max) | normalised score | discounted returns "
+        "(min, max) | outside CQN's support |",
+        "|---|---|---|---|---|---|---|",
     ]
     for d in record["datasets"].values():
+        c = d.get("cqn_support")
+        coverage = "- | -" if c is None else (
+            f"{c['return_to_go_min']:,.0f}, {c['return_to_go_max']:,.0f} | {100 * c['share_outside']:.1f}% of "
+            f"[{c['support'][0]:g}, {c['support'][1]:g}]"
+        )  # fmt: skip
         lines.append(
             f"| `{d['id']}` | {d['episodes']:,} | {d['transitions']:,} | {d['return_mean']:,.0f} "
-            f"({d['return_min']:,.0f}, {d['return_max']:,.0f}) | {d['normalised_score']:.1f} |"
+            f"({d['return_min']:,.0f}, {d['return_max']:,.0f}) | {d['normalised_score']:.1f} | {coverage} |"
         )
     lines += [
         "",

@@ -275,6 +275,13 @@ def test_paper_protocol_describe_lists_the_datasets_made_and_their_sac_run(run, 
     made = record["datasets"]["hopper-medium"]
     assert (made["id"], made["episodes"], made["transitions"]) == (ds.dataset_id, len(ds.episodes), 60)
     assert made["normalised_score"] == pytest.approx(ds.normalized_score)
+    # Its discounted returns against the CQN config's support: the share of steps whose targets get clipped.
+    from sb3_c2f.common.distributional import returns_to_go
+
+    g = np.concatenate([returns_to_go(ep["rewards"], 0.99) for ep in ds.episodes])
+    coverage = made["cqn_support"]
+    assert coverage["support"] == [0.0, 4000.0] and coverage["return_to_go_max"] == pytest.approx(g.max())
+    assert coverage["share_outside"] == pytest.approx(np.mean(g < 0))
     sac = record["reference_runs"][TASK]
     assert (sac["medium_step"], sac["expert_step"]) == (run.medium_step, run.expert_step)
     assert "| `c2f/hopper/medium-v0` |" in (tmp_path / "locomotion_datasets.md").read_text()
