@@ -122,8 +122,9 @@ def check_support(
     :func:`project` clips every target to ``[v_min, v_max]``: returns beyond it are learnt as the edge atom, so a
     support sized for sparse rewards (``[-2, 2]``) under a dense reward (Meta-World's 0-10 per step) gives a critic
     that cannot rank actions, and no error. A return more than the support's width outside it raises; one outside
-    by less warns, with the share of steps it concerns (the authors' D4RL support ``[0, 4000]`` clips the few
-    negative returns of early HalfCheetah episodes, for one).
+    by less warns, with the share of steps it concerns (the authors' D4RL support ``[0, 4000]`` clips the negative
+    returns of a HalfCheetah running backwards: 54% of the steps of this project's ``medium-replay``, see
+    ``benchmarks/results/locomotion_datasets.md``).
 
     :param episodes: Minari-layout episodes (``rewards`` are read)
     :param gamma: the discount of the returns
@@ -145,5 +146,5 @@ def check_support(
             f"value can reach max reward / (1 - gamma))"
         )
     outside = float(np.mean((g < v_min) | (g > v_max)))
-    if outside > 0:
-        warnings.warn(f"{message}: {outside:.1%} of their steps get clipped targets", stacklevel=3)
+    if outside > 0:  # stacklevel: the caller of CQN's add_demonstrations (through _check_demonstrations)
+        warnings.warn(f"{message}: {outside:.1%} of their steps get clipped targets", stacklevel=4)
