@@ -94,7 +94,7 @@ def project(
 
 
 def returns_to_go(rewards: np.ndarray, gamma: float) -> np.ndarray:
-    """Discounted returns ``G_t = sum_{k >= t} gamma^(k - t) r_k`` of one episode (float64, one linear filter).
+    """Discounted returns ``G_t = sum_{k >= t} gamma^(k - t) r_k`` of one episode (float64, vectorised in blocks).
 
     For an episode cut by a time limit ``G_t`` lacks the bootstrapped tail, so it is a lower bound of the value
     for non-negative rewards: enough to show that a support is too small, never that it is large enough.
