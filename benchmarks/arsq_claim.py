@@ -5,7 +5,8 @@ The claim (Liu et al. 2025, Sec. 5.1): on D4RL, where the data are not expert, A
 average, about 2x with the bottom 30% of the episodes, and is ahead by most on the mixtures (medium-replay,
 medium-expert). This script runs nothing: it reads the summaries the grids write and puts them side by side:
 
-- ``suboptimal_data.json``: Meta-World, sparse rewards, successful episodes as BC data (the first grid);
+- ``suboptimal_data.json``: Meta-World, sparse rewards, successful episodes as BC data (the first grid), with
+  plain BC on the same episodes from ``suboptimal_data_bc_successes.json``;
 - ``suboptimal_data_sparse_all.json``: the same with every episode as BC data;
 - ``suboptimal_data_dense_all.json``: dense rewards, every episode as BC data, the paper's dense-reward settings;
 - ``arsq_paper_protocol.json``: the paper's D4RL protocol on the locomotion datasets made here.
@@ -38,10 +39,12 @@ RESULTS = Path(__file__).resolve().parent / "results"
 #: The paper's ratios of ARSQ's mean score to CQN's (D4RL, its Sec. 5.1 and Fig. 5): over its nine datasets, and
 #: with the bottom 30% of each dataset's episodes. The paper gives no per-dataset ratio in numbers (Fig. 4 only).
 PAPER_RATIO = {"all": 1.62, "bottom30": 2.0}
+#: (summary, setting, summary of further methods on the same data): the first grid predates plain BC as a method
+#: of the grid, whose BC row is a grid of its own (``--algos bc --bc-data successes``).
 META_WORLD = (
-    ("suboptimal_data", "Meta-World, sparse rewards, successes as BC data"),
-    ("suboptimal_data_sparse_all", "Meta-World, sparse rewards, all episodes as BC data"),
-    ("suboptimal_data_dense_all", "Meta-World, dense rewards, all episodes as BC data, paper's settings"),
+    ("suboptimal_data", "Meta-World, sparse rewards, successes as BC data", "suboptimal_data_bc_successes"),
+    ("suboptimal_data_sparse_all", "Meta-World, sparse rewards, all episodes as BC data", None),
+    ("suboptimal_data_dense_all", "Meta-World, dense rewards, all episodes as BC data, paper's settings", None),
 )
 LOCOMOTION = ("arsq_paper_protocol", "Locomotion (D4RL-style), the paper's protocol")
 
@@ -85,19 +88,25 @@ def collect(results: Path) -> tuple[list[dict[str, Any]], list[str]]:
     """The table's rows from the summaries found in ``results``, and the names of those not found."""
     rows: list[dict[str, Any]] = []
     missing: list[str] = []
-    for name, setting in META_WORLD:
+    for name, setting, extra in META_WORLD:
         path = results / f"{name}.json"
         if not path.exists():
             missing.append(name)
             continue
         summary = json.loads(path.read_text())
-        for quality, phases in summary["aggregate"].items():
-            rows.append(row(setting, quality, phases["final"], 100.0, None))
+        runs, algos = list(summary["runs"]), list(summary["setting"]["algos"])
+        if extra is not None and (results / f"{extra}.json").exists():
+            more = json.loads((results / f"{extra}.json").read_text())
+            runs += more["runs"]
+            algos += [a for a in more["setting"]["algos"] if a not in algos]
+        elif extra is not None:
+            missing.append(extra)
+        for quality in summary["setting"]["qualities"]:
+            agg = compare([r for r in runs if r["quality"] == quality], algos, "final")
+            rows.append(row(setting, quality, agg, 100.0, None))
         # the three qualities pooled (a pair: quality, task and seed), the paper's kind of average
-        pooled = [{**r, "task": f"{r['quality']}/{r['task']}"} for r in summary["runs"]]
-        rows.append(
-            row(setting, "pooled", compare(pooled, summary["setting"]["algos"], "final"), 100.0, PAPER_RATIO["all"])
-        )
+        pooled = [{**r, "task": f"{r['quality']}/{r['task']}"} for r in runs]
+        rows.append(row(setting, "pooled", compare(pooled, algos, "final"), 100.0, PAPER_RATIO["all"]))
     name, setting = LOCOMOTION
     path = results / f"{name}.json"
     if not path.exists():

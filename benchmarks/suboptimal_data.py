@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -325,7 +326,8 @@ def main(argv: list[str] | None = None) -> int:
             if run_quality(args, quality) != 0:
                 return 1
     summary = summarise(args)
-    grid = [a for a in (argv or []) if a != "--summary-only"]  # the command that makes the runs
+    given = sys.argv[1:] if argv is None else argv  # run as a script: its command line
+    grid = [a for a in given if a != "--summary-only"]  # the command that makes the runs
     command = " ".join(["python -m benchmarks.suboptimal_data", *grid])
     summary["meta"] = {"command": command, "date": time.strftime("%Y-%m-%d"), "machine": platform.machine(),
                        "python": platform.python_version()}  # fmt: skip

@@ -28,7 +28,7 @@ def test_table_pools_qualities_gives_verdicts_and_names_missing_grids(script, tm
     aggregate = {
         q: {"final": compare([r for r in runs if r["quality"] == q], algos, "final")} for q in ("noisy", "mixed")
     }
-    summary = {"aggregate": aggregate, "runs": runs, "setting": {"algos": algos}}
+    summary = {"aggregate": aggregate, "runs": runs, "setting": {"algos": algos, "qualities": ["noisy", "mixed"]}}
     (tmp_path / "suboptimal_data_sparse_all.json").write_text(json.dumps(summary))
     assert script.main(["--results", str(tmp_path)]) == 0
     out = json.loads((tmp_path / "arsq_claim.json").read_text())
@@ -52,3 +52,16 @@ def test_table_pools_qualities_gives_verdicts_and_names_missing_grids(script, tm
 def test_fewer_than_two_pairs_give_no_verdict(script):
     agg = script.compare(_runs("noisy", {"arsq": [1.0], "cqn": [0.0]}), ["arsq", "cqn"], "final")
     assert agg["pairs"] == 1 and script.verdict(agg) == "-"
+
+
+def test_the_first_grid_takes_its_bc_row_from_the_bc_grid_of_the_same_data(script, tmp_path):
+    rl = _runs("noisy", {"arsq": [0.5, 0.7, 0.6], "cqn": [0.2, 0.3, 0.25]})
+    first = {"runs": rl, "setting": {"algos": ["arsq", "cqn"], "qualities": ["noisy"]}}
+    bc = {"runs": _runs("noisy", {"bc": [0.9, 0.8, 1.0]}), "setting": {"algos": ["bc"], "qualities": ["noisy"]}}
+    (tmp_path / "suboptimal_data.json").write_text(json.dumps(first))
+    rows, missing = script.collect(tmp_path)
+    assert rows[0]["best_other"] is None and "suboptimal_data_bc_successes" in missing
+    (tmp_path / "suboptimal_data_bc_successes.json").write_text(json.dumps(bc))
+    rows, missing = script.collect(tmp_path)
+    assert rows[0]["best_other"] == {"algo": "bc", "mean": pytest.approx(90)} and rows[0]["pairs"] == 3
+    assert "suboptimal_data_bc_successes" not in missing
