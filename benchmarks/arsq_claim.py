@@ -15,7 +15,8 @@ A summary not written yet is listed as missing. Each row is a quality (or datase
 (``final``): the mean over the (task, seed) pairs that every method of its grid finished, ARSQ / CQN (the paper's
 kind of ratio), the paired ARSQ - CQN difference with its Student-t 95% interval, and the verdict: *ARSQ ahead*
 or *CQN ahead* where the interval excludes 0, else *level* (fewer than two pairs: no verdict). ``best other`` is the
-strongest of the grid's other methods (SAC, BC), so that a row also says whether either RL method beats plain BC.
+strongest of the grid's other methods (SAC, BC), with its paired differences from ARSQ and from CQN (the same
+interval), so that a row also says whether either RL method beats plain BC.
 
 Usage (from the repository root)::
 
@@ -29,6 +30,8 @@ import json
 import math
 from pathlib import Path
 from typing import Any
+
+from sb3_c2f.benchmark import report
 
 try:  # run as a script (python benchmarks/arsq_claim.py) or as a module (python -m benchmarks.arsq_claim)
     from suboptimal_data import compare
@@ -62,19 +65,41 @@ def verdict(agg: dict[str, Any]) -> str:
     return "ARSQ ahead" if low > 0 else "CQN ahead" if high < 0 else "level"
 
 
-def row(setting: str, part: str, agg: dict[str, Any], scale: float, paper: float | None) -> dict[str, Any]:
-    """One line of the table from a grid's ``compare`` output (success rates: ``scale`` 100; scores: 1)."""
+def paired(runs: list[dict[str, Any]], algos: list[str], a: str, b: str, scale: float) -> dict[str, Any] | None:
+    """``a - b`` over the (task, seed) pairs that every method of ``algos`` finished, with its Student-t 95%
+    interval (the pairs of :func:`compare`); None without two pairs."""
+    values = {m: {(r["task"], r["seed"]): r["final"] for r in runs if r["algo"] == m and r["final"] is not None}
+              for m in algos}  # fmt: skip
+    keys = sorted(set.intersection(*(set(v) for v in values.values())))
+    if len(keys) < 2:
+        return None
+    mean, low, high = report.mean_ci([values[a][k] - values[b][k] for k in keys])
+    return {"mean": scale * mean, "ci95": [scale * low, scale * high]}
+
+
+def row(
+    setting: str, part: str, agg: dict[str, Any], scale: float, paper: float | None, runs: list[dict[str, Any]]
+) -> dict[str, Any]:
+    """One line of the table from a grid's ``compare`` output and its runs (success rates: ``scale`` 100; scores:
+    1): the strongest other method's paired differences from ARSQ and CQN too."""
     means = agg.get("mean") or {}
     others = {a: m for a, m in means.items() if a not in ("arsq", "cqn") and m is not None}
     best = max(others, key=lambda a: others[a]) if others else None
     diff = agg.get("arsq_minus_cqn")
+    algos = [a for a, m in means.items() if m is not None]
     return {
         "setting": setting,
         "part": part,
         "pairs": agg.get("pairs", 0),
         "arsq": None if means.get("arsq") is None else scale * means["arsq"],
         "cqn": None if means.get("cqn") is None else scale * means["cqn"],
-        "best_other": None if best is None else {"algo": best, "mean": scale * others[best]},
+        "best_other": None
+        if best is None
+        else {
+            "algo": best,
+            "mean": scale * others[best],
+            "minus": {rl: paired(runs, algos, best, rl, scale) for rl in ("arsq", "cqn") if rl in algos},
+        },
         "arsq_over_cqn": agg.get("arsq_over_cqn"),
         "paper_ratio": paper,
         "arsq_minus_cqn": None
@@ -102,26 +127,32 @@ def collect(results: Path) -> tuple[list[dict[str, Any]], list[str]]:
         elif extra is not None:
             missing.append(extra)
         for quality in summary["setting"]["qualities"]:
-            agg = compare([r for r in runs if r["quality"] == quality], algos, "final")
-            rows.append(row(setting, quality, agg, 100.0, None))
+            mine = [r for r in runs if r["quality"] == quality]
+            rows.append(row(setting, quality, compare(mine, algos, "final"), 100.0, None, mine))
         # the three qualities pooled (a pair: quality, task and seed), the paper's kind of average
         pooled = [{**r, "task": f"{r['quality']}/{r['task']}"} for r in runs]
-        rows.append(row(setting, "pooled", compare(pooled, algos, "final"), 100.0, PAPER_RATIO["all"]))
+        rows.append(row(setting, "pooled", compare(pooled, algos, "final"), 100.0, PAPER_RATIO["all"], pooled))
     name, setting = LOCOMOTION
     path = results / f"{name}.json"
     if not path.exists():
         missing.append(name)
         return rows, missing
     summary = json.loads(path.read_text())
-    for grid, agg in summary["grids"].items():
-        rows.append(row(setting, grid, agg, 1.0, None))  # normalised scores are in percent already
+    for grid, agg in summary["grids"].items():  # normalised scores are in percent already
+        rows.append(row(setting, grid, agg, 1.0, None, agg["rows"]))
     for pool, agg in summary.get("pooled", {}).items():
-        rows.append(row(setting, f"pooled ({pool})", agg, 1.0, PAPER_RATIO.get(pool)))
+        members = [r for g, a in summary["grids"].items() if g.endswith("-bottom30") == (pool == "bottom30")
+                   for r in a["rows"]]  # fmt: skip
+        rows.append(row(setting, f"pooled ({pool})", agg, 1.0, PAPER_RATIO.get(pool), members))
     return rows, missing
 
 
 def _num(x: float | None, unit: str = "") -> str:
     return "-" if x is None else f"{x:.0f}{unit}"
+
+
+def _diff(d: dict[str, Any] | None) -> str:
+    return "-" if d is None else f"{d['mean']:+.0f} [{d['ci95'][0]:+.0f}, {d['ci95'][1]:+.0f}]"
 
 
 def _ratio(x: float | None) -> str:
@@ -138,8 +169,9 @@ def markdown(rows: list[dict[str, Any]], missing: list[str]) -> str:
         f"ratio: {PAPER_RATIO['all']}x over its nine D4RL datasets, {PAPER_RATIO['bottom30']}x with their bottom 30%",
         "(it gives none per dataset or for Meta-World).",
         "",
-        "| setting | quality | pairs | ARSQ | CQN | best other | ARSQ / CQN | paper | ARSQ - CQN [95% CI] | verdict |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| setting | quality | pairs | ARSQ | CQN | best other | ARSQ / CQN | paper | ARSQ - CQN [95% CI] | verdict "
+        "| best other - ARSQ; - CQN [95% CI] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         unit = "%" if r["setting"].startswith("Meta-World") else ""
@@ -161,6 +193,7 @@ def markdown(rows: list[dict[str, Any]], missing: list[str]) -> str:
             _ratio(r["paper_ratio"]),
             diff_text,
             r["verdict"],
+            "-" if best is None else "; ".join(_diff(best["minus"].get(rl)) for rl in ("arsq", "cqn")),
         ]
         lines.append("| " + " | ".join(cells) + " |")
     if missing:

@@ -38,7 +38,10 @@ def test_table_pools_qualities_gives_verdicts_and_names_missing_grids(script, tm
     # noisy: ARSQ +0.3, +0.4 and +0.35 over CQN, an interval above 0; mixed: the same below
     assert noisy["arsq"] == pytest.approx(60) and noisy["cqn"] == pytest.approx(25)
     assert noisy["verdict"] == "ARSQ ahead" and mixed["verdict"] == "CQN ahead"
-    assert noisy["best_other"] == {"algo": "bc", "mean": pytest.approx(35)}
+    best = noisy["best_other"]
+    assert (best["algo"], best["mean"]) == ("bc", pytest.approx(35))
+    # BC - ARSQ: +0.1, -0.6, -0.25; BC - CQN: +0.4, -0.2, +0.1 (the same pairs)
+    assert best["minus"]["arsq"]["mean"] == pytest.approx(-25) and best["minus"]["cqn"]["mean"] == pytest.approx(10)
     assert noisy["arsq_over_cqn"] == pytest.approx(0.6 / 0.25) and noisy["paper_ratio"] is None
     assert pooled["pairs"] == 6 and pooled["paper_ratio"] == 1.62
     assert pooled["arsq"] == pytest.approx(37.5) and pooled["cqn"] == pytest.approx(37.5)
@@ -63,5 +66,7 @@ def test_the_first_grid_takes_its_bc_row_from_the_bc_grid_of_the_same_data(scrip
     assert rows[0]["best_other"] is None and "suboptimal_data_bc_successes" in missing
     (tmp_path / "suboptimal_data_bc_successes.json").write_text(json.dumps(bc))
     rows, missing = script.collect(tmp_path)
-    assert rows[0]["best_other"] == {"algo": "bc", "mean": pytest.approx(90)} and rows[0]["pairs"] == 3
+    best = rows[0]["best_other"]
+    assert (best["algo"], best["mean"], rows[0]["pairs"]) == ("bc", pytest.approx(90), 3)
+    assert best["minus"]["arsq"]["mean"] == pytest.approx(30) and best["minus"]["cqn"]["mean"] == pytest.approx(65)
     assert "suboptimal_data_bc_successes" not in missing
