@@ -34,9 +34,9 @@ from typing import Any
 from sb3_c2f.benchmark import report
 
 try:  # run as a script (python benchmarks/arsq_claim.py) or as a module (python -m benchmarks.arsq_claim)
-    from suboptimal_data import compare
+    from suboptimal_data import _values, compare
 except ImportError:
-    from benchmarks.suboptimal_data import compare
+    from benchmarks.suboptimal_data import _values, compare
 
 RESULTS = Path(__file__).resolve().parent / "results"
 #: The paper's ratios of ARSQ's mean score to CQN's (D4RL, its Sec. 5.1 and Fig. 5): over its nine datasets, and
@@ -68,13 +68,12 @@ def verdict(agg: dict[str, Any]) -> str:
 def paired(runs: list[dict[str, Any]], algos: list[str], a: str, b: str, scale: float) -> dict[str, Any] | None:
     """``a - b`` over the (task, seed) pairs that every method of ``algos`` finished, with its Student-t 95%
     interval (the pairs of :func:`compare`); None without two pairs."""
-    values = {m: {(r["task"], r["seed"]): r["final"] for r in runs if r["algo"] == m and r["final"] is not None}
-              for m in algos}  # fmt: skip
+    values = {m: _values(runs, m, "final") for m in algos}
     keys = sorted(set.intersection(*(set(v) for v in values.values())))
     if len(keys) < 2:
         return None
     mean, low, high = report.mean_ci([values[a][k] - values[b][k] for k in keys])
-    return {"mean": scale * mean, "ci95": [scale * low, scale * high]}
+    return _scaled({"mean": mean, "ci95": [low, high]}, scale)
 
 
 def row(
@@ -102,9 +101,7 @@ def row(
         },
         "arsq_over_cqn": agg.get("arsq_over_cqn"),
         "paper_ratio": paper,
-        "arsq_minus_cqn": None
-        if diff is None
-        else {"mean": scale * diff["mean"], "ci95": [scale * x for x in diff["ci95"]]},
+        "arsq_minus_cqn": _scaled(diff, scale),
         "verdict": verdict(agg),
     }
 
