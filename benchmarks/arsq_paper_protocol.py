@@ -325,15 +325,13 @@ def support_coverage(episodes: list[Any], cqn: dict[str, Any]) -> dict[str, Any]
     """The episodes' discounted returns-to-go (at CQN's discount) against its config's C51 support: their range and
     the share of steps outside it, whose targets the C51 projection clips (the authors' [0, 4000] has no room for
     the negative returns of a HalfCheetah that runs backwards)."""
-    import numpy as np
-
-    from sb3_c2f.common.distributional import returns_to_go
+    from sb3_c2f.common import distributional
 
     gamma, v_min, v_max = float(cqn.get("gamma", 0.99)), float(cqn["v_min"]), float(cqn["v_max"])
-    g = np.concatenate([returns_to_go(ep["rewards"], gamma) for ep in episodes])
+    low, high, outside = distributional.support_coverage(episodes, gamma, v_min, v_max)
     return {
-        "gamma": gamma, "support": [v_min, v_max], "return_to_go_min": float(g.min()),
-        "return_to_go_max": float(g.max()), "share_outside": float(np.mean((g < v_min) | (g > v_max))),
+        "gamma": gamma, "support": [v_min, v_max], "return_to_go_min": low, "return_to_go_max": high,
+        "share_outside": outside,
     }  # fmt: skip
 
 

@@ -114,6 +114,15 @@ def returns_to_go(rewards: np.ndarray, gamma: float) -> np.ndarray:
     return out
 
 
+def support_coverage(
+    episodes: Sequence[Mapping[str, Any]], gamma: float, v_min: float, v_max: float
+) -> tuple[float, float, float]:
+    """The lowest and highest discounted return-to-go of the episodes' steps, and the share of steps whose return
+    lies outside ``[v_min, v_max]`` (the targets :func:`project` clips)."""
+    g = np.concatenate([returns_to_go(ep["rewards"], gamma) for ep in episodes])
+    return float(g.min()), float(g.max()), float(np.mean((g < v_min) | (g > v_max)))
+
+
 def check_support(
     episodes: Sequence[Mapping[str, Any]], gamma: float, v_min: float, v_max: float, what: str = "The C51 support"
 ) -> None:
@@ -132,8 +141,7 @@ def check_support(
     """
     if not episodes:
         return
-    g = np.concatenate([returns_to_go(ep["rewards"], gamma) for ep in episodes])
-    low, high = float(g.min()), float(g.max())
+    low, high, outside = support_coverage(episodes, gamma, v_min, v_max)
     width = v_max - v_min
     message = (
         f"{what} [{v_min:g}, {v_max:g}] does not cover the demonstrations' discounted returns (gamma={gamma:g}), "
@@ -145,6 +153,5 @@ def check_support(
             f"v_min={min(v_min, np.floor(low)):g}, v_max={max(v_max, np.ceil(high)):g}; with dense rewards the "
             f"value can reach max reward / (1 - gamma))"
         )
-    outside = float(np.mean((g < v_min) | (g > v_max)))
     if outside > 0:  # stacklevel: the caller of CQN's add_demonstrations (through _check_demonstrations)
         warnings.warn(f"{message}: {outside:.1%} of their steps get clipped targets", stacklevel=4)
