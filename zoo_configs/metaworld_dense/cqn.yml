@@ -2,7 +2,7 @@
 # step, no termination), for issue 24's dense-reward rerun of the suboptimal-data grid
 # (python benchmarks/suboptimal_data.py --reward dense --bc-data all --conf-dir zoo_configs/metaworld_dense).
 # The packaged entries' C51 support of [-2, 2] is sized for sparse returns (at most 1) and clips these
-# (discounted returns of the 140-step demos up to about 220, bootstrapped values up to 10 / (1 - 0.99) = 1,000):
+# (a 140-step episode at the top reward returns up to 755 discounted, bootstrapped values up to 10 / 0.01 = 1,000):
 # CQN refuses it (sb3_c2f.common.distributional.check_support). The support here is [0, 1000], the bound of the
 # returns, with the authors' 51 atoms. The other settings are the ARSQ paper's CQN baseline on its dense-reward
 # (D4RL) tasks, as in the authors' ARSQ-main release (d4rl/arsq_d4rl/cfgs/cqn.yaml with the HalfCheetah env_cfg,
