@@ -13,7 +13,8 @@
 #      writes the snapshot and the summary (benchmarks/results/arsq_paper_protocol.{json,md}) when it ends.
 # Both run with one code version, commit $PIN of main, from a git worktree at that commit, so that work on main
 # never mixes into a running grid. Two lanes in all: with WAIT=1 it first waits for the pixel grid
-# (benchmarks/h2h_pixels.py) to end. Usage, from the main checkout after `make setup`:
+# (benchmarks/h2h_pixels.py) and the Meta-World reruns (benchmarks/suboptimal_protocol_resume.sh) to end.
+# Usage, from the main checkout after `make setup`:
 #
 #     bash benchmarks/arsq_protocol_resume.sh       # WT=<worktree> OUT=<grids folder> REF=<SAC runs> LOG=<log> WAIT=1
 #
@@ -30,7 +31,7 @@ REF=${REF:-$(dirname "$ROOT")/runs/locomotion}
 LOG=${LOG:-/tmp/arsq.log}
 WAIT=${WAIT:-0}
 WORKERS=${WORKERS:-2}
-PIN=23d0268
+PIN=a6cd984
 
 if pgrep -f "[b]enchmarks/arsq_paper_protocol.py" >/dev/null; then
     echo "the protocol is running already (pgrep -af arsq_paper_protocol)" >&2
@@ -49,8 +50,9 @@ $DATA --datasets halfcheetah-medium halfcheetah-medium-replay halfcheetah-medium
 >>'$LOG.halfcheetah' 2>&1 & wait; $PROTOCOL --describe && \
 $PROTOCOL --runs '$OUT' --snapshot '$ROOT/benchmarks/results/arsq_protocol' --workers $WORKERS --threads 1"
 if [ "$WAIT" = 1 ]; then
-    START="while pgrep -f '[b]enchmarks/h2h_pixels.py --out' >/dev/null; do sleep 60; done; $START"
+    START="while pgrep -f '[b]enchmarks/(h2h_pixels.py --out|suboptimal_data.py --runs)' >/dev/null; do sleep 60; done; \
+$START"
 fi
 nohup bash -c "$START" >>"$LOG" 2>&1 &
-echo "the ARSQ protocol runs from $WT ($PIN) into $OUT$([ "$WAIT" = 1 ] && echo ' once the pixel grid ends'), pid $!;" \
+echo "the ARSQ protocol runs from $WT ($PIN) into $OUT$([ "$WAIT" = 1 ] && echo ' once the other grids end'), pid $!;" \
     "log: $LOG (data: $LOG.hopper, $LOG.halfcheetah)"
