@@ -198,8 +198,8 @@ def test_update_moves_target_by_polyak_and_logs(tmp_path):
     for b, t, o in zip(before, model.policy.critic_target.parameters(), online, strict=True):
         assert th.allclose(t, 0.5 * b + 0.5 * o, atol=1e-6)
     header = (tmp_path / "progress.csv").read_text().splitlines()[0].split(",")
-    for key in ("train/critic_loss", "train/bc_loss", "train/q_mean", "train/loss", "train/learning_rate"):
-        assert key in header
+    for key in ("critic_loss", "bc_loss", "q_mean", "loss", "learning_rate", "target_clipped"):
+        assert f"train/{key}" in header
 
 
 def test_ablations_build_and_train():
@@ -363,3 +363,13 @@ def test_a_c51_support_the_demo_returns_lie_far_outside_is_refused():
     assert (model.replay_buffer.size(), model.replay_buffer.n_demo_rows) == rows  # nothing of it added
     # A scalar critic has no support to fit.
     CQN("MlpPolicy", "C2F/FineReach-v0", demonstrations=dense, distributional=False, bc_loss="margin", **TINY)
+
+
+def test_update_reports_the_share_of_target_mass_the_support_clips():
+    model = make_model()  # support [-2, 2], gamma < 1
+    data = model.replay_buffer.sample(8, env=None)
+    # r = 10: every r + gamma^n z >= 10 - 2 lies above v_max = 2; r = 0: gamma^n z stays inside.
+    high = model._update(data._replace(rewards=th.full_like(data.rewards, 10.0)))["target_clipped"]
+    zero = model._update(data._replace(rewards=th.zeros_like(data.rewards)))["target_clipped"]
+    assert th.isclose(high, th.tensor(1.0)) and zero == 0
+    assert "target_clipped" not in make_model(distributional=False, bc_loss="margin")._update(data)

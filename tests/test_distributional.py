@@ -9,6 +9,7 @@ import torch as th
 from sb3_c2f.common.distributional import (
     LOGSUMEXP_FLOOR,
     check_support,
+    clipped_mass,
     expectation,
     floored_logsumexp,
     make_support,
@@ -31,9 +32,7 @@ def test_projection_exact_on_grid():
     probs = th.eye(5)
     # r = 0.5, discount 1: atom i moves to atom i + 1 (the last one clips at 1).
     out = project(probs, support, th.full((5,), 0.5), th.ones(5))
-    expected = th.tensor([
-        [0, 1, 0, 0, 0], [0, 0, 1, 0, 0], [0, 0, 0, 1, 0], [0, 0, 0, 0, 1], [0, 0, 0, 0, 1.0]
-    ])
+    expected = th.tensor([[0, 1, 0, 0, 0], [0, 0, 1, 0, 0], [0, 0, 0, 1, 0], [0, 0, 0, 0, 1], [0, 0, 0, 0, 1.0]])
     assert th.equal(out, expected)
     # Terminal (discount 0): everything lands on r.
     out = project(th.softmax(th.randn(3, 5), -1), support, th.tensor([1.0, -0.5, 3.0]), th.zeros(3))
@@ -45,6 +44,27 @@ def test_projection_splits_between_neighbours_and_keeps_mean():
     out = project(th.tensor([[0, 0, 1.0, 0, 0]]), support, th.tensor([0.2]), th.ones(1))
     assert th.allclose(out, th.tensor([[0, 0, 0.6, 0.4, 0]]))
     assert th.allclose(expectation(out, support), th.tensor([0.2]))
+
+
+def test_clipped_mass_is_the_probability_of_the_atoms_projection_clips():
+    th.manual_seed(0)
+    support = make_support(-1.0, 1.0, 5)  # atoms -1, -0.5, 0, 0.5, 1
+    # r = 0.5, discount 1: only atom 1.0 leaves the support (to 1.5); atom 0.5 lands on the edge, not clipped.
+    probs = th.tensor([[0.1, 0.2, 0.3, 0.15, 0.25], [0.0, 0.0, 0.0, 1.0, 0.0]])
+    assert th.isclose(clipped_mass(probs, support, th.full((2,), 0.5), th.ones(2)), th.tensor(0.125))
+    # Terminal rows: all of a row's mass is clipped, or none (r on the edge), whatever the distribution.
+    out = clipped_mass(th.softmax(th.randn(2, 5), -1), support, th.tensor([3.0, -1.0]), th.zeros(2))
+    assert th.isclose(out, th.tensor(0.5))
+    # Float noise at the edge is not clipping: in float32 0.963 + 0.679 * 3 exceeds 3 by 2.4e-7.
+    wide = make_support(-3.0, 3.0, 5)
+    r, d = th.full((5,), 0.963), th.full((5,), 0.679)
+    assert (r + d * wide).max() > 3
+    assert clipped_mass(th.eye(5), wide, r, d) == 0
+    # Nothing clipped <=> projecting then taking the mean keeps r + d * E[Z] (C51's projection is mean-preserving).
+    probs, r, d = th.softmax(th.randn(64, 5), -1), th.rand(64) * 0.2 - 0.1, th.full((64,), 0.8)
+    assert clipped_mass(probs, support, r, d) == 0
+    kept = expectation(project(probs, support, r, d), support)
+    assert th.allclose(kept, r + d * expectation(probs, support), atol=1e-4)  # up to project's on-grid snap
 
 
 def _subnormal(x: th.Tensor) -> th.Tensor:

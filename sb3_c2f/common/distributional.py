@@ -93,6 +93,25 @@ def project(
     return out
 
 
+def clipped_mass(probs: th.Tensor, support: th.Tensor, rewards: th.Tensor, discounts: th.Tensor) -> th.Tensor:
+    """Mean share of the targets' mass that :func:`project` clips: the atoms whose ``r + discount * z`` lies outside
+    ``[v_min, v_max]`` (by more than float noise), weighted by their probability.
+
+    The online counterpart of :func:`check_support`, which sees only the demonstrations: logged by CQN as
+    ``train/target_clipped``; well above 0, the support is too small for the rewards the agent collects.
+
+    :param probs: next-state distributions ``[N, atoms]``
+    :param support: ``[atoms]``
+    :param rewards: ``[N]``
+    :param discounts: ``[N]``
+    :return: a scalar in ``[0, 1]``
+    """
+    tol = 1e-4 * (support[-1] - support[0]) / (support.shape[0] - 1)  # project's on-grid snap, in value units
+    tz = rewards.unsqueeze(-1) + discounts.unsqueeze(-1) * support
+    outside = (tz < support[0] - tol) | (tz > support[-1] + tol)
+    return (probs * outside).sum(-1).mean()
+
+
 def returns_to_go(rewards: np.ndarray, gamma: float) -> np.ndarray:
     """Discounted returns ``G_t = sum_{k >= t} gamma^(k - t) r_k`` of one episode (float64, vectorised in blocks).
 

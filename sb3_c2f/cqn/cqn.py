@@ -16,7 +16,7 @@ from torch.nn import functional as F
 
 from sb3_c2f.common.buffers import DemoReplayBufferSamples
 from sb3_c2f.common.demos import Episode
-from sb3_c2f.common.distributional import check_support, expectation, project
+from sb3_c2f.common.distributional import check_support, clipped_mass, expectation, project
 from sb3_c2f.common.losses import fosd_loss, margin_loss
 from sb3_c2f.common.off_policy import C2FOffPolicyAlgorithm
 from sb3_c2f.cqn.policies import CnnPolicy, CQNCritic, CQNPolicy, MlpPolicy, MultiInputPolicy, gather_bins
@@ -141,14 +141,15 @@ class CQN(C2FOffPolicyAlgorithm):
             rewards = data.rewards.view(-1, 1, 1)
             if policy.distributional:
                 n, levels, dims, atoms = next_logits.shape
-                target = project(
-                    F.softmax(next_logits, dim=-1).reshape(-1, atoms),
-                    policy.support,
-                    rewards.expand(n, levels, dims).reshape(-1),
-                    discounts.expand(n, levels, dims).reshape(-1),
-                ).view(n, levels, dims, atoms)
+                next_probs = F.softmax(next_logits, dim=-1).reshape(-1, atoms)
+                row_rewards = rewards.expand(n, levels, dims).reshape(-1)
+                row_discounts = discounts.expand(n, levels, dims).reshape(-1)
+                target = project(next_probs, policy.support, row_rewards, row_discounts).view(n, levels, dims, atoms)
+                # The online data's returns are not checked as the demos' are (check_support): log the clipping.
+                stats = {"target_clipped": clipped_mass(next_probs, policy.support, row_rewards, row_discounts)}
             else:
                 target = rewards + discounts * next_logits.squeeze(-1)
+                stats = {}
 
         taken = gather_bins(logits, act_idx)  # [N, L, D, atoms]
         if policy.distributional:
@@ -169,6 +170,7 @@ class CQN(C2FOffPolicyAlgorithm):
             "bc_loss": bc_loss.detach(),
             "q_mean": q_taken.detach()[:, -1].mean(),
             "demo_fraction": data.is_demo.float().mean(),
+            **stats,
         }
 
     def _bc_loss(self, logits: th.Tensor, act_idx: th.Tensor, is_demo: th.Tensor) -> th.Tensor:
