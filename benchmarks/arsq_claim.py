@@ -16,7 +16,9 @@ A summary not written yet is listed as missing. Each row is a quality (or datase
 kind of ratio), the paired ARSQ - CQN difference with its Student-t 95% interval, and the verdict: *ARSQ ahead*
 or *CQN ahead* where the interval excludes 0, else *level* (fewer than two pairs: no verdict). ``best other`` is the
 strongest of the grid's other methods (SAC, BC), with its paired differences from ARSQ and from CQN (the same
-interval), so that a row also says whether either RL method beats plain BC.
+interval), so that a row also says whether either RL method beats plain BC. A second table says what each
+protocol change did to each method (successes -> all episodes as BC data; sparse -> dense rewards): the paired
+difference over the cells both Meta-World settings finished.
 
 Usage (from the repository root)::
 
@@ -50,6 +52,11 @@ META_WORLD = (
     ("suboptimal_data_dense_all", "Meta-World, dense rewards, all episodes as BC data, paper's settings", None),
 )
 LOCOMOTION = ("arsq_paper_protocol", "Locomotion (D4RL-style), the paper's protocol")
+#: The protocol changes between the Meta-World settings (indices into META_WORLD: before, after) and what changed.
+CHANGES = (
+    (0, 1, "successes -> every episode as BC data (sparse rewards)"),
+    (1, 2, "sparse -> dense rewards and the paper's dense-reward settings (every episode as BC data)"),
+)
 
 
 def _scaled(diff: dict[str, Any] | None, scale: float) -> dict[str, Any] | None:
@@ -106,24 +113,63 @@ def row(
     }
 
 
+def meta_world_grid(
+    results: Path, name: str, extra: str | None, missing: list[str]
+) -> tuple[list[dict[str, Any]], list[str], list[str]] | None:
+    """A Meta-World grid's runs, methods and qualities from its summary (and ``extra``'s methods on the same
+    data); None if not written. Appends the summaries not found to ``missing``."""
+    path = results / f"{name}.json"
+    if not path.exists():
+        missing.append(name)
+        return None
+    summary = json.loads(path.read_text())
+    runs, algos = list(summary["runs"]), list(summary["setting"]["algos"])
+    if extra is not None and (results / f"{extra}.json").exists():
+        more = json.loads((results / f"{extra}.json").read_text())
+        runs += more["runs"]
+        algos += [a for a in more["setting"]["algos"] if a not in algos]
+    elif extra is not None:
+        missing.append(extra)
+    return runs, algos, list(summary["setting"]["qualities"])
+
+
+def changes(results: Path) -> list[dict[str, Any]]:
+    """What each protocol change did to each method: the paired ``after - before`` final success (percentage
+    points) over the (quality, task, seed) cells both settings finished, with its Student-t 95% interval."""
+    grids = [meta_world_grid(results, name, extra, []) for name, _, extra in META_WORLD]
+    out: list[dict[str, Any]] = []
+    for i, j, what in CHANGES:
+        before, after = grids[i], grids[j]
+        if before is None or after is None:
+            continue
+        for algo in [a for a in after[1] if a in before[1]]:
+            b, a = ({(r["quality"], r["task"], r["seed"]): r["final"] for r in g[0]
+                     if r["algo"] == algo and r["final"] is not None} for g in (before, after))  # fmt: skip
+            keys = sorted(set(a) & set(b))
+            if not keys:
+                continue
+            mean, low, high = report.mean_ci([a[k] - b[k] for k in keys])
+            out.append({
+                "change": what,
+                "algo": algo,
+                "pairs": len(keys),
+                "before": 100 * sum(b[k] for k in keys) / len(keys),
+                "after": 100 * sum(a[k] for k in keys) / len(keys),
+                "diff": {"mean": 100 * mean, "ci95": [100 * low, 100 * high]} if len(keys) > 1 else None,
+            })  # fmt: skip
+    return out
+
+
 def collect(results: Path) -> tuple[list[dict[str, Any]], list[str]]:
     """The table's rows from the summaries found in ``results``, and the names of those not found."""
     rows: list[dict[str, Any]] = []
     missing: list[str] = []
     for name, setting, extra in META_WORLD:
-        path = results / f"{name}.json"
-        if not path.exists():
-            missing.append(name)
+        grid = meta_world_grid(results, name, extra, missing)
+        if grid is None:
             continue
-        summary = json.loads(path.read_text())
-        runs, algos = list(summary["runs"]), list(summary["setting"]["algos"])
-        if extra is not None and (results / f"{extra}.json").exists():
-            more = json.loads((results / f"{extra}.json").read_text())
-            runs += more["runs"]
-            algos += [a for a in more["setting"]["algos"] if a not in algos]
-        elif extra is not None:
-            missing.append(extra)
-        for quality in summary["setting"]["qualities"]:
+        runs, algos, qualities = grid
+        for quality in qualities:
             mine = [r for r in runs if r["quality"] == quality]
             rows.append(row(setting, quality, compare(mine, algos, "final"), 100.0, None, mine))
         # the three qualities pooled (a pair: quality, task and seed), the paper's kind of average
@@ -156,7 +202,7 @@ def _ratio(x: float | None) -> str:
     return "-" if x is None else f"{x:.2f}x"
 
 
-def markdown(rows: list[dict[str, Any]], missing: list[str]) -> str:
+def markdown(rows: list[dict[str, Any]], missing: list[str], deltas: list[dict[str, Any]] | None = None) -> str:
     lines = [
         "# ARSQ's suboptimal-data claim, setting by setting",
         "",
@@ -193,6 +239,20 @@ def markdown(rows: list[dict[str, Any]], missing: list[str]) -> str:
             "-" if best is None else "; ".join(_diff(best["minus"].get(rl)) for rl in ("arsq", "cqn")),
         ]
         lines.append("| " + " | ".join(cells) + " |")
+    if deltas:
+        lines += [
+            "",
+            "## What each protocol change did (Meta-World)",
+            "",
+            "Final success of each method before and after the change, over the (quality, task, seed) cells both",
+            "settings finished; after - before paired, Student-t 95% interval, in percentage points.",
+            "",
+            "| change | method | cells | before | after | after - before [95% CI] |",
+            "|---|---|---|---|---|---|",
+        ]
+        for d in deltas:
+            cells = [d["change"], d["algo"], str(d["pairs"]), _num(d["before"], "%"), _num(d["after"], "%")]
+            lines.append("| " + " | ".join([*cells, _diff(d["diff"])]) + " |")
     if missing:
         lines += ["", "Not written yet (their grids have not finished): " + ", ".join(f"`{m}.json`" for m in missing)]
     return "\n".join(lines) + "\n"
@@ -204,8 +264,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     results = Path(args.results)
     rows, missing = collect(results)
-    (results / "arsq_claim.json").write_text(json.dumps({"rows": rows, "missing": missing}, indent=1) + "\n")
-    text = markdown(rows, missing)
+    deltas = changes(results)
+    out = {"rows": rows, "changes": deltas, "missing": missing}
+    (results / "arsq_claim.json").write_text(json.dumps(out, indent=1) + "\n")
+    text = markdown(rows, missing, deltas)
     (results / "arsq_claim.md").write_text(text)
     print(text)
     return 0

@@ -70,3 +70,29 @@ def test_the_first_grid_takes_its_bc_row_from_the_bc_grid_of_the_same_data(scrip
     assert (best["algo"], best["mean"], rows[0]["pairs"]) == ("bc", pytest.approx(90), 3)
     assert best["minus"]["arsq"]["mean"] == pytest.approx(30) and best["minus"]["cqn"]["mean"] == pytest.approx(65)
     assert "suboptimal_data_bc_successes" not in missing
+
+
+def test_protocol_changes_pair_each_method_over_the_cells_both_settings_finished(script, tmp_path):
+    first = _runs("noisy", {"arsq": [0.5, 0.7, 0.6], "cqn": [0.2, 0.3, 0.25]})
+    bc = _runs("noisy", {"bc": [0.9, 0.8, 1.0]})
+    second = _runs("noisy", {"arsq": [0.4, 0.55, 0.45], "cqn": [0.2, 0.3], "bc": [0.5, 0.5, 0.5]})  # CQN: T2 unfinished
+    for name, runs, algos in (
+        ("suboptimal_data", first, ["arsq", "cqn"]),
+        ("suboptimal_data_bc_successes", bc, ["bc"]),
+        ("suboptimal_data_sparse_all", second, ["arsq", "cqn", "bc"]),
+    ):
+        (tmp_path / f"{name}.json").write_text(
+            json.dumps({"runs": runs, "setting": {"algos": algos, "qualities": ["noisy"]}})
+        )
+    deltas = {d["algo"]: d for d in script.changes(tmp_path)}
+    assert set(deltas) == {"arsq", "cqn", "bc"}  # no dense grid: one change only
+    arsq, cqn, bc_delta = deltas["arsq"], deltas["cqn"], deltas["bc"]
+    assert (arsq["pairs"], arsq["before"], arsq["after"]) == (3, pytest.approx(60), pytest.approx(140 / 3))
+    assert arsq["diff"]["mean"] == pytest.approx(-40 / 3) and arsq["diff"]["ci95"][1] < 0  # -10, -15, -15
+    assert cqn["pairs"] == 2 and cqn["diff"]["mean"] == pytest.approx(0)  # T0 and T1 only
+    assert bc_delta["diff"]["mean"] == pytest.approx(-40)
+    script.main(["--results", str(tmp_path)])
+    assert (
+        "| successes -> every episode as BC data (sparse rewards) | arsq | 3 | 60% | 47% | -13 ["
+        in (tmp_path / "arsq_claim.md").read_text()
+    )
