@@ -13,6 +13,7 @@ from c2f_episodes.episode import (
     check_finite_episode,
     episode_length,
     first_non_finite,
+    info_success,
     is_successful,
     validate_episode,
 )
@@ -28,6 +29,7 @@ __all__ = [
     "check_finite_episode",
     "episode_length",
     "first_non_finite",
+    "info_success",
     "is_successful",
     "load_episodes",
     "save_episodes",

@@ -137,13 +137,23 @@ def check_finite_episode(episode: Episode, index: int = 0) -> None:
         )
 
 
+def info_success(info: Mapping[str, Any]) -> bool:
+    """The success flag of one step's ``info``: ``is_success`` (SB3's key), else ``success`` (Meta-World's)."""
+    return bool(info.get("is_success", info.get("success", False)))
+
+
 def is_successful(episode: Episode) -> bool:
-    """An episode counts as a success if it terminated with ``info['is_success']``/``['success']`` set,
-    or (without infos) ended in a termination with positive reward."""
+    """An episode counts as a success if ``infos['is_success']``/``['success']`` is set at any of its steps, or
+    (without infos) it ended in a termination with positive reward.
+
+    Any step, as Meta-World and robosuite count success: a sparse-reward task ends on its first success, so there
+    the last step says the same; a dense-reward one runs to its time limit, and an episode that reached the goal
+    and then left it still succeeded.
+    """
     infos = episode.get("infos") or {}
     for key in ("is_success", "success"):
         if key in infos and len(infos[key]) > 0:
-            return bool(np.asarray(infos[key])[-1])
+            return bool(np.any(infos[key]))
     return bool(np.asarray(episode["terminations"])[-1]) and float(np.asarray(episode["rewards"])[-1]) > 0
 
 

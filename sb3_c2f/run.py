@@ -19,7 +19,7 @@ import gymnasium as gym
 import numpy as np
 
 from sb3_c2f import CQN
-from sb3_c2f.common.demos import Episode
+from sb3_c2f.common.demos import Episode, info_success
 
 
 def make_demos(env_id: str, n_episodes: int, seed: int) -> list[Episode]:
@@ -33,15 +33,15 @@ def evaluate(model: CQN, env_id: str, n_episodes: int, seed: int) -> dict[str, f
     returns, successes, lengths = [], [], []
     for i in range(n_episodes):
         obs, _ = env.reset(seed=seed + i)
-        done, ret, steps = False, 0.0, 0
-        info: dict[str, Any] = {}
+        done, ret, steps, succeeded = False, 0.0, 0, False
         while not done:
             action, _ = model.predict(obs, deterministic=True)
             obs, reward, terminated, truncated, info = env.step(action)
             ret, steps, done = ret + float(reward), steps + 1, terminated or truncated
+            succeeded |= info_success(info)  # at any step, as the benchmark's evaluation counts it
         returns.append(ret)
         lengths.append(steps)
-        successes.append(float(bool(info.get("is_success", False))))
+        successes.append(float(succeeded))
     env.close()
     return {
         "success_rate": float(np.mean(successes)),

@@ -23,7 +23,7 @@ import c2f_envs
 import c2f_envs.toy  # noqa: F401
 from sb3_c2f import CQN
 from sb3_c2f.benchmark import algos, cli, report, runner
-from sb3_c2f.benchmark.evaluation import load_evaluations
+from sb3_c2f.benchmark.evaluation import evaluate_policy, load_evaluations
 from sb3_c2f.benchmark.runner import RunSpec, execute, schedule
 from sb3_c2f.common.buffers import DemoReplayBuffer
 from sb3_c2f.common.demos import load_episodes
@@ -785,3 +785,29 @@ def test_dense_rewards_reach_the_demos_the_dataset_and_every_env_of_the_grid(tmp
                 ["--tasks", bad, "--reward", "dense", "--out", str(tmp_path), "--dataset", "minari:x/y-v0"]
                 if bad == "Hopper-v5" else ["--tasks", bad, "--reward", "dense", "--out", str(tmp_path)]
             ))  # fmt: skip
+
+
+class _GoalThenLeave(gym.Env):
+    """Four steps to the time limit, the success flag set at the second only (a dense-reward task that runs on)."""
+
+    observation_space = spaces.Box(-1, 1, (1,), np.float32)
+    action_space = spaces.Box(-1, 1, (1,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return np.zeros(1, np.float32), {"is_success": False}
+
+    def step(self, action):
+        self.t += 1
+        return np.zeros(1, np.float32), 1.0, False, self.t == 4, {"is_success": self.t == 2}
+
+
+class _Still:
+    def predict(self, obs, deterministic=True):
+        return np.zeros(1, np.float32), None
+
+
+def test_an_evaluation_episode_succeeds_if_its_flag_was_set_at_any_step():
+    returns, lengths, successes = evaluate_policy(_Still(), _GoalThenLeave(), n_episodes=2)
+    assert returns.tolist() == [4.0, 4.0] and lengths.tolist() == [4, 4] and successes.tolist() == [1.0, 1.0]

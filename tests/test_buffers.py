@@ -183,6 +183,15 @@ def test_demo_flags_on_every_stored_row():
     assert 0 < is_demo[:256].sum() < 256
 
 
+def test_an_episode_that_succeeded_at_any_step_is_relabelled():
+    # Dense rewards run on after the goal: success at the second step, lost by the time limit ends the episode.
+    buf = make_buffer(demo_fraction=0.5)
+    add_steps(buf, [0, 1, 0], [False, False, True], timeouts=[False, False, True], successes=[False, True, False])
+    add_steps(buf, [0, 0], [False, True], timeouts=[False, True], start=10)  # never succeeded: not relabelled
+    assert buf.n_relabelled == 1 and buf.n_demo_rows == 3
+    assert buf.online.is_demo[:5].tolist() == [True] * 3 + [False] * 2
+
+
 def test_as_demos_all_makes_every_episode_bc_data_and_successes_keeps_todays_rows():
     def stored(as_demos):
         buf = make_buffer(demo_fraction=0.5)

@@ -49,6 +49,10 @@ def test_validation_errors():
         resolve_demonstrations(ep)
     assert is_successful(ep)
     assert not is_successful({**ep, "infos": {"is_success": np.zeros(len(ep["actions"]), dtype=bool)}})
+    # At any step: a dense-reward episode that reached the goal and left it still succeeded.
+    mid = np.zeros(len(ep["actions"]), dtype=bool)
+    mid[len(mid) // 2] = True
+    assert is_successful({**ep, "infos": {"is_success": mid}})
 
 
 def test_observation_matching_transposes_images_and_names_mismatches():

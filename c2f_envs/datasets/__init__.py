@@ -38,7 +38,7 @@ from gymnasium import spaces
 
 from c2f_envs.demos import hold_action, record_episode
 from c2f_envs.tasks import FINE_REACH_ID
-from c2f_episodes import Episode
+from c2f_episodes import Episode, is_successful
 
 #: The graded qualities of a dataset, best first.
 QUALITIES = ("expert", "noisy", "mixed", "replay")
@@ -239,9 +239,8 @@ def episode_return(episode: Episode) -> float:
 
 
 def episode_success(episode: Episode) -> bool:
-    infos = episode.get("infos") or {}
-    success = infos.get("is_success")
-    return bool(success[-1]) if success is not None and len(success) else False
+    """Whether the episode's success flag is set at any step (:func:`c2f_episodes.is_successful`)."""
+    return is_successful(episode)
 
 
 @dataclass(frozen=True)

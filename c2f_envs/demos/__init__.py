@@ -25,7 +25,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from c2f_episodes import Episode, EpisodeRecorder
+from c2f_episodes import Episode, EpisodeRecorder, is_successful
 
 
 class DemoGenerationError(RuntimeError):
@@ -287,7 +287,7 @@ def generate_demos(
             # The plan comes from a state-only copy; MuJoCo is deterministic, but the recorded playback in
             # the requested env is what counts.
             episode = record_episode(env, episode_seed, actions)
-            if episode["infos"]["is_success"][-1]:
+            if is_successful(episode):
                 episodes.append(episode)
     finally:
         planner.close()

@@ -18,6 +18,7 @@ import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 
+from sb3_c2f.common.demos import info_success
 from sb3_c2f.common.utils import atomic_write
 
 #: First reset seed of the evaluation episodes.
@@ -44,18 +45,19 @@ class EvalResult:
 def evaluate_policy(model: BaseAlgorithm, env: gym.Env, n_episodes: int) -> tuple[np.ndarray, ...]:
     """Run ``n_episodes`` deterministic episodes from the held-out reset seeds.
 
-    :return: ``(returns, lengths, successes)``, one entry per episode
+    :return: ``(returns, lengths, successes)``, one entry per episode; an episode succeeded if its success flag
+        was set at any step (:func:`~c2f_episodes.info_success`), as Meta-World and robosuite count it
     """
     returns, lengths, successes = np.zeros(n_episodes), np.zeros(n_episodes, dtype=np.int64), np.zeros(n_episodes)
     for i in range(n_episodes):
         obs, info = env.reset(seed=EVAL_SEED_OFFSET + i)
-        done, total, steps = False, 0.0, 0
+        done, total, steps, succeeded = False, 0.0, 0, False
         while not done:
             action, _ = model.predict(obs, deterministic=True)
             obs, reward, terminated, truncated, info = env.step(action)
             total, steps, done = total + float(reward), steps + 1, bool(terminated or truncated)
-        returns[i], lengths[i] = total, steps
-        successes[i] = float(bool(info.get("is_success", info.get("success", False))))
+            succeeded |= info_success(info)  # at any step: a dense-reward task runs on after its goal
+        returns[i], lengths[i], successes[i] = total, steps, float(succeeded)
     return returns, lengths, successes
 
 

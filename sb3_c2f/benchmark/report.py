@@ -390,7 +390,7 @@ def markdown(runs: list[RunData], reps: int = 2000, title: str = "Head-to-head b
     metric = metric_of(runs)
     budget = sorted({r.steps for r in runs})
     episodes = sorted({r.eval_episodes for r in runs})
-    measure = "success rate" if metric == SUCCESS else (
+    measure = "success rate (an episode succeeds if its success flag is set at any step)" if metric == SUCCESS else (
         "D4RL's normalised score, 100 x (return - random) / (expert - random) with the dataset's references, of the "
         "mean return"
     )  # fmt: skip

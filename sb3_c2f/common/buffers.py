@@ -49,7 +49,7 @@ from gymnasium import spaces
 from stable_baselines3.common.buffers import BaseBuffer, DictReplayBuffer, ReplayBuffer
 from stable_baselines3.common.vec_env import VecNormalize
 
-from sb3_c2f.common.demos import Episode, is_successful, match_observations, validate_episode
+from sb3_c2f.common.demos import Episode, info_success, is_successful, match_observations, validate_episode
 from sb3_c2f.common.stores import (
     MEMORY_CHECKS,
     NumpyObs,
@@ -249,6 +249,7 @@ class DemoReplayBuffer(ReplayBuffer):
     def __setstate__(self, state: dict[str, Any]) -> None:
         state = dict(state)
         check_saved_version(state.pop("saved_by", None), "This replay buffer")
+        state.setdefault("_succeeded", np.zeros(state["n_envs"], dtype=bool))  # saved before success at any step
         self.__dict__.update(state)
 
     def reset(self) -> None:
@@ -264,6 +265,7 @@ class DemoReplayBuffer(ReplayBuffer):
         self._last_row = np.full(self.n_envs, -1, dtype=np.int64)
         self._episode_rows: list[list[int]] = [[] for _ in range(self.n_envs)]
         self._episode_ids = np.full(self.n_envs, -1, dtype=np.int64)
+        self._succeeded = np.zeros(self.n_envs, dtype=bool)  # per env: the episode in progress succeeded
 
     def add(  # type: ignore[override]
         self,
@@ -301,8 +303,10 @@ class DemoReplayBuffer(ReplayBuffer):
         rows = store.add(data, prev, self._episode_ids.copy(), steps)
         for env_idx in range(self.n_envs):  # a loop over envs, for their episodes in progress
             self._episode_rows[env_idx].append(int(rows[env_idx]))
+            # Success at any step (is_successful): a dense-reward episode runs on after reaching its goal.
+            self._succeeded[env_idx] |= info_success(infos[env_idx])
             if done[env_idx]:
-                if self.relabel_successes and _info_success(infos[env_idx]):
+                if self.relabel_successes and self._succeeded[env_idx]:
                     self._relabel(env_idx)
                 self._end_episode(env_idx)
         self._last_row = np.where(done, -1, rows)
@@ -335,6 +339,7 @@ class DemoReplayBuffer(ReplayBuffer):
         if rows:
             self.online.set_episode_length(np.asarray(rows), int(self._episode_ids[env_idx]), len(rows))
         self._episode_rows[env_idx] = []
+        self._succeeded[env_idx] = False
 
     def _open_episodes(self) -> list[tuple[np.ndarray, int]]:
         """The stored rows and the length as written of each episode in progress in the online store."""
@@ -550,10 +555,6 @@ def demo_mode(as_demos: bool | str) -> str | None:
     if as_demos not in DEMO_MODES:
         raise ValueError(f"as_demos must be one of {DEMO_MODES} or True/False, got {as_demos!r}")
     return str(as_demos)
-
-
-def _info_success(info: dict[str, Any]) -> bool:
-    return bool(info.get("is_success", info.get("success", False)))
 
 
 def env_frame_stack(env: Any) -> int:
