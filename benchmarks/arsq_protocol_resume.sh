@@ -31,7 +31,7 @@ REF=${REF:-$(dirname "$ROOT")/runs/locomotion}
 LOG=${LOG:-/tmp/arsq.log}
 WAIT=${WAIT:-0}
 WORKERS=${WORKERS:-2}
-PIN=a6cd984
+PIN=67aec4b
 
 if pgrep -f "[b]enchmarks/arsq_paper_protocol.py" >/dev/null; then
     echo "the protocol is running already (pgrep -af arsq_paper_protocol)" >&2

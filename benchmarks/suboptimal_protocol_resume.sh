@@ -9,10 +9,11 @@
 # the first grid (suboptimal_data.md: sparse rewards, successful episodes as BC data). Each grid restores main's
 # committed snapshot (benchmarks/results/<results>_runs/) first and writes it after each quality;
 # `--snapshot-only` keeps the finished runs of a grid stopped mid-way (the end-of-session step). Each grid runs
-# with one code version, a commit of main (SPARSE_PIN, DENSE_PIN: the dense grid needs the dense-reward configs
-# and CQN's support check, which came later; plain BC runs in both, added to the sparse grid from its pinned
-# code), from a git worktree at that commit; the summaries are written from
-# main's checkout. Two lanes in all: WORKERS=1 beside the locomotion protocol's grid (WORKERS=1 bash
+# with one code version, a commit of main (SPARSE_PIN, DENSE_PIN: the dense grid needs the dense-reward configs,
+# CQN's support check and success counted at any step of an episode, which came later: a dense-reward episode runs
+# on after its goal, and a first dense grid at b5e0381, which counted the last step only, was discarded; plain BC
+# runs in both, added to the sparse grid from its pinned code), from a git worktree at that commit; the summaries
+# are written from main's checkout. Two lanes in all: WORKERS=1 beside the locomotion protocol's grid (WORKERS=1 bash
 # benchmarks/arsq_protocol_resume.sh).
 # Usage, from the main checkout after `make setup`:
 #
@@ -33,7 +34,7 @@ LOG=${LOG:-/tmp/subopt.log}
 WORKERS=${WORKERS:-2}
 GRIDS=${GRIDS:-sparse dense}
 SPARSE_PIN=e93c72d
-DENSE_PIN=b5e0381
+DENSE_PIN=67aec4b
 
 if pgrep -f "[b]enchmarks/suboptimal_data.py --runs $OUT" >/dev/null; then
     echo "the Meta-World reruns are running already (pgrep -af suboptimal_data)" >&2
