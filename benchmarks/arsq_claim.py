@@ -36,9 +36,9 @@ from typing import Any
 from sb3_c2f.benchmark import report
 
 try:  # run as a script (python benchmarks/arsq_claim.py) or as a module (python -m benchmarks.arsq_claim)
-    from suboptimal_data import _values, compare
+    from suboptimal_data import QUALITIES, _values, compare
 except ImportError:
-    from benchmarks.suboptimal_data import _values, compare
+    from benchmarks.suboptimal_data import QUALITIES, _values, compare
 
 RESULTS = Path(__file__).resolve().parent / "results"
 #: The paper's ratios of ARSQ's mean score to CQN's (D4RL, its Sec. 5.1 and Fig. 5): over its nine datasets, and
@@ -172,9 +172,11 @@ def collect(results: Path) -> tuple[list[dict[str, Any]], list[str]]:
         for quality in qualities:
             mine = [r for r in runs if r["quality"] == quality]
             rows.append(row(setting, quality, compare(mine, algos, "final"), 100.0, None, mine))
-        # the three qualities pooled (a pair: quality, task and seed), the paper's kind of average
+        # the qualities pooled (a pair: quality, task and seed), the paper's kind of average; a grid summarised
+        # before all three finished names the ones it pools
         pooled = [{**r, "task": f"{r['quality']}/{r['task']}"} for r in runs]
-        rows.append(row(setting, "pooled", compare(pooled, algos, "final"), 100.0, PAPER_RATIO["all"], pooled))
+        part = "pooled" if set(qualities) == set(QUALITIES) else f"pooled ({', '.join(qualities)})"
+        rows.append(row(setting, part, compare(pooled, algos, "final"), 100.0, PAPER_RATIO["all"], pooled))
     name, setting = LOCOMOTION
     path = results / f"{name}.json"
     if not path.exists():

@@ -33,8 +33,8 @@ def test_table_pools_qualities_gives_verdicts_and_names_missing_grids(script, tm
     assert script.main(["--results", str(tmp_path)]) == 0
     out = json.loads((tmp_path / "arsq_claim.json").read_text())
     rows = {r["part"]: r for r in out["rows"]}
-    assert set(rows) == {"noisy", "mixed", "pooled"}
-    noisy, mixed, pooled = rows["noisy"], rows["mixed"], rows["pooled"]
+    assert set(rows) == {"noisy", "mixed", "pooled (noisy, mixed)"}  # replay not summarised: named
+    noisy, mixed, pooled = rows["noisy"], rows["mixed"], rows["pooled (noisy, mixed)"]
     # noisy: ARSQ +0.3, +0.4 and +0.35 over CQN, an interval above 0; mixed: the same below
     assert noisy["arsq"] == pytest.approx(60) and noisy["cqn"] == pytest.approx(25)
     assert noisy["verdict"] == "ARSQ ahead" and mixed["verdict"] == "CQN ahead"
