@@ -139,8 +139,8 @@ def _import_mujoco() -> Any:
 def fault_step(env: Any, fault: str) -> tuple[Any, float, bool, bool, dict[str, Any]]:
     """End ``env``'s episode on a simulator fault: the last sane observation, truncation, physics reset.
 
-    Used by :meth:`C2FEnv.step` (``n_sim_errors``, ``_faulted``, ``_last_obs``, ``sim_faults``, ``model``,
-    ``data`` and ``_mujoco`` are the attributes it needs).
+    Used by :meth:`C2FEnv.step` (``n_sim_errors``, ``_faulted``, ``_succeeded``, ``_last_obs``, ``sim_faults``,
+    ``model``, ``data`` and ``_mujoco`` are the attributes it needs).
     """
     env.n_sim_errors += 1
     env._faulted = fault
@@ -151,7 +151,8 @@ def fault_step(env: Any, fault: str) -> tuple[Any, float, bool, bool, dict[str, 
     except env._mujoco.FatalError:  # MuJoCo still failing: reset() rebuilds the state from scratch
         pass
     env.sim_faults.clear()
-    return env._last_obs, 0.0, False, True, {"is_success": False, "sim_error": fault}
+    # A dense-reward episode that reached its goal before the fault still succeeded (C2FEnv.step's info).
+    return env._last_obs, 0.0, False, True, {"is_success": env._succeeded, "success": False, "sim_error": fault}
 
 
 class C2FEnv(gym.Env, abc.ABC):
@@ -159,9 +160,9 @@ class C2FEnv(gym.Env, abc.ABC):
 
     It checks and keeps the arguments the suites share, builds the action and observation spaces, renders,
     runs the joint-delta controller's substeps and turns a step's physics into the gym API (reward mode,
-    ``info["is_success"]``, simulator faults). A suite's subclass builds its simulator in ``__init__`` (setting
-    ``model``, ``data``, the arm's indices and joint range, ``_target`` and ``_n_substeps``), then calls
-    :meth:`_finish_init`, and implements the abstract methods. See the suites' classes for the meaning of
+    ``info["is_success"]`` and ``info["success"]``, simulator faults). A suite's subclass builds its simulator in
+    ``__init__`` (setting ``model``, ``data``, the arm's indices and joint range, ``_target`` and ``_n_substeps``),
+    then calls :meth:`_finish_init`, and implements the abstract methods. See the suites' classes for the meaning of
     the arguments.
 
     :param camera_choices: the cameras of the suite's scenes, which ``cameras`` must name.
@@ -245,6 +246,7 @@ class C2FEnv(gym.Env, abc.ABC):
         #: Steps that ended in a simulator fault since the env was made.
         self.n_sim_errors = 0
         self._faulted: str | None = None
+        self._succeeded = False  # the task succeeded at a step of this episode (info["is_success"])
         self._last_obs: Any = None
 
     def _finish_init(self, action_dim: int, scene_low: np.ndarray, scene_high: np.ndarray) -> None:
@@ -363,8 +365,9 @@ class C2FEnv(gym.Env, abc.ABC):
         self._reset_sim()
         self.sim_faults.clear()
         self._faulted = None
+        self._succeeded = False
         self._last_obs = self._get_obs()
-        return self._last_obs, {"is_success": False}
+        return self._last_obs, {"is_success": False, "success": False}
 
     @abc.abstractmethod
     def _physics_step(self, action: np.ndarray) -> Any:
@@ -384,7 +387,13 @@ class C2FEnv(gym.Env, abc.ABC):
     def step(
         self, action: np.ndarray
     ) -> tuple[np.ndarray | dict[str, np.ndarray], SupportsFloat, bool, bool, dict[str, Any]]:
-        """Apply one action (the suite's physics substeps) and return the reward (``reward`` mode)."""
+        """Apply one action (the suite's physics substeps) and return the reward (``reward`` mode).
+
+        ``info["success"]`` is whether the task is solved at this step (Meta-World's key), ``info["is_success"]``
+        whether it was at this step or an earlier one of the episode: the episode's success, which SB3 reads at
+        an episode's last step (``rollout/success_rate``, ``EvalCallback``). The two differ only with
+        ``reward="dense"``, whose episodes run on after their goal.
+        """
         action = np.asarray(action, dtype=np.float64)
         if action.shape != self.action_space.shape:
             raise ValueError(f"Expected an action of shape {self.action_space.shape}, got {action.shape}")
@@ -398,11 +407,13 @@ class C2FEnv(gym.Env, abc.ABC):
             fault = f"MuJoCo error: {exc}"
         if fault is not None:
             return fault_step(self, fault)
-        success = self._evaluate(action, outcome)
+        success = bool(self._evaluate(action, outcome))
+        self._succeeded = self._succeeded or success
         self._last_obs = self._get_obs()
+        info = {"is_success": self._succeeded, "success": success}
         if self.reward_mode == "dense":
-            return self._last_obs, self._shaped_reward(action), False, False, {"is_success": success}
-        return self._last_obs, float(success), success, False, {"is_success": success}
+            return self._last_obs, self._shaped_reward(action), False, False, info
+        return self._last_obs, float(success), success, False, info
 
     @abc.abstractmethod
     def _apply_arm_torque(self, setpoint: np.ndarray, velocity: np.ndarray) -> None:

@@ -525,6 +525,23 @@ def test_aggregate_iqm_matches_hand_computed_values():
     assert mean == pytest.approx(0.4) and low == pytest.approx(0.4 - 4.302653 * 0.2 / 3**0.5, rel=1e-5)
 
 
+def test_bootstrap_intervals_are_reproducible_and_independent_of_the_other_algorithms():
+    # rliable 1.2 resamples from NumPy's global generator, whatever random_state it is given: the reports seed it.
+    rng = np.random.default_rng(0)
+    cqn, sac = rng.random((5, 3)), rng.random((5, 3))
+    first = report.aggregate_scores({"cqn": cqn}, reps=300)
+    np.random.seed(123)  # a caller's draws before the report change nothing
+    np.random.random(7)
+    assert report.aggregate_scores({"cqn": cqn, "sac": sac}, reps=300)["cqn"] == first["cqn"]
+    assert report.aggregate_scores({"sac": sac, "cqn": cqn}, reps=300)["cqn"] == first["cqn"]
+    state = np.random.get_state()
+    tasks = {"cqn": ["a", "b", "c"], "sac": ["a", "b", "c"], "td3": ["a", "b", "c"]}
+    p = report.probability_of_improvement({"cqn": cqn, "sac": sac}, tasks, reps=300)
+    assert report.probability_of_improvement({"cqn": cqn, "td3": cqn, "sac": sac}, tasks, reps=300)["sac"] == p["sac"]
+    # ... and the caller's generator is left where it was.
+    np.testing.assert_array_equal(np.random.get_state()[1], state[1])
+
+
 def test_probability_of_improvement_of_cqn_over_the_others_on_the_same_tasks():
     tasks = {"cqn": ["a", "b"], "sac": ["a", "b"], "td3": ["a", "b"], "arsq": ["a"]}
     better = np.ones((3, 2))

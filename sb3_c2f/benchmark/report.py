@@ -161,10 +161,27 @@ def _rliable() -> tuple[Any, Any]:
 
 
 def _estimates(library: Any, scores: Mapping[str, Any], func: Any, reps: int, seed: int) -> tuple[Any, Any]:
-    with warnings.catch_warnings():
-        # rliable hands arch a RandomState, which arch deprecates; a fixed seed keeps reports reproducible.
-        warnings.simplefilter("ignore", FutureWarning)
-        return library.get_interval_estimates(scores, func, reps=reps, random_state=np.random.RandomState(seed))
+    """rliable's point estimates and bootstrap intervals of each entry of ``scores``, each from its own stream
+    seeded with ``seed``: the same scores give the same interval whatever else the report holds or ran before.
+
+    rliable's stratified bootstraps (1.2) draw their resamples from NumPy's global generator and ignore the
+    ``random_state`` they are given, so the global generator is seeded here for each entry and restored after.
+    """
+    points, intervals = {}, {}
+    state = np.random.get_state()
+    try:
+        with warnings.catch_warnings():
+            # rliable hands arch a RandomState, which arch deprecates.
+            warnings.simplefilter("ignore", FutureWarning)
+            for key, value in scores.items():
+                np.random.seed(seed)
+                point, interval = library.get_interval_estimates(
+                    {key: value}, func, reps=reps, random_state=np.random.RandomState(seed)
+                )
+                points[key], intervals[key] = point[key], interval[key]
+    finally:
+        np.random.set_state(state)
+    return points, intervals
 
 
 def aggregate_scores(

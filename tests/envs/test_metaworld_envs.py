@@ -70,7 +70,7 @@ def test_state_env_checkers(env_id: str, control: str) -> None:
     obs, info = env.reset(seed=0)
     assert obs.dtype == np.float32 and obs.shape == (PROPRIO_DIM + 39,)
     assert env.action_space.shape == ((8,) if control == "joint_delta" else (4,))
-    assert info == {"is_success": False}
+    assert info == {"is_success": False, "success": False}
     env.close()
 
 
@@ -238,3 +238,21 @@ def test_dense_reward_is_meta_worlds_shaped_reward_with_the_sparse_tasks_success
     assert not dense["terminations"].any() and dense["truncations"][-1] and not dense["truncations"][:-1].any()
     with pytest.raises(ValueError, match="reward"):
         gym.make("C2F/MW-drawer-close-v3", reward="shaped")
+
+
+def test_is_success_is_the_episodes_success_and_success_the_steps() -> None:
+    # A dense-reward episode runs on after its goal: SB3 reads info["is_success"] at the last step
+    # (rollout/success_rate, EvalCallback), so it stays set once the task succeeded; "success" is the step's own.
+    env = gym.make("C2F/MW-reach-v3", reward="dense")
+    _, info = env.reset(seed=0)
+    assert info == {"is_success": False, "success": False}
+    steps = iter([False, True, False, False])
+    env.unwrapped._evaluate = lambda action, outcome: next(steps)
+    infos = [env.step(np.zeros(8))[4] for _ in range(4)]
+    assert [i["success"] for i in infos] == [False, True, False, False]
+    assert [i["is_success"] for i in infos] == [False, True, True, True]
+    _, info = env.reset(seed=1)
+    assert not info["is_success"]
+    env.unwrapped._evaluate = lambda action, outcome: False
+    assert not env.step(np.zeros(8))[4]["is_success"]  # a new episode starts unsolved
+    env.close()

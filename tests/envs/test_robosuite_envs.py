@@ -95,7 +95,7 @@ def test_state_env_checkers(env_id: str) -> None:
     obs, info = env.reset(seed=0)
     assert obs.dtype == np.float32 and obs.shape == env.observation_space.shape and obs.shape[0] > PROPRIO_DIM + 7
     assert env.action_space.shape == (8,)
-    assert info == {"is_success": False}
+    assert info == {"is_success": False, "success": False}
     env.close()
 
 
