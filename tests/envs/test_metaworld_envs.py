@@ -6,6 +6,8 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is first imported (pixel tests render offscreen)
 
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -240,7 +242,9 @@ def test_dense_reward_is_meta_worlds_shaped_reward_with_the_sparse_tasks_success
         gym.make("C2F/MW-drawer-close-v3", reward="shaped")
 
 
-def test_is_success_is_the_episodes_success_and_success_the_steps() -> None:
+def test_is_success_is_the_episodes_success_and_success_the_steps(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     # A dense-reward episode runs on after its goal: SB3 reads info["is_success"] at the last step
     # (rollout/success_rate, EvalCallback), so it stays set once the task succeeded; "success" is the step's own.
     env = gym.make("C2F/MW-reach-v3", reward="dense")
@@ -255,4 +259,11 @@ def test_is_success_is_the_episodes_success_and_success_the_steps() -> None:
     assert not info["is_success"]
     env.unwrapped._evaluate = lambda action, outcome: False
     assert not env.step(np.zeros(8))[4]["is_success"]  # a new episode starts unsolved
+    # An episode that reached its goal, then ended in a simulator fault, still succeeded.
+    monkeypatch.chdir(tmp_path)  # MuJoCo logs the fault's warning to MUJOCO_LOG.TXT in the working directory
+    env.unwrapped._evaluate = lambda action, outcome: True
+    env.step(np.zeros(8))
+    env.unwrapped.data.qvel[:] = 1e12
+    _, _, _, truncated, info = env.step(np.zeros(8))
+    assert truncated and "sim_error" in info and info["is_success"] and not info["success"]
     env.close()
