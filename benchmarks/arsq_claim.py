@@ -196,8 +196,13 @@ def _num(x: float | None, unit: str = "") -> str:
     return "-" if x is None else f"{x:.0f}{unit}"
 
 
+def _signed(x: float) -> str:
+    """``x`` rounded to a signed whole number; a value that rounds to 0 is ``+0``, not ``-0``."""
+    return f"{round(x) + 0:+d}"
+
+
 def _diff(d: dict[str, Any] | None) -> str:
-    return "-" if d is None else f"{d['mean']:+.0f} [{d['ci95'][0]:+.0f}, {d['ci95'][1]:+.0f}]"
+    return "-" if d is None else f"{_signed(d['mean'])} [{_signed(d['ci95'][0])}, {_signed(d['ci95'][1])}]"
 
 
 def _ratio(x: float | None) -> str:
@@ -222,11 +227,7 @@ def markdown(rows: list[dict[str, Any]], missing: list[str], deltas: list[dict[s
         unit = "%" if r["setting"].startswith("Meta-World") else ""
         best = r["best_other"]
         diff = r["arsq_minus_cqn"]
-        diff_text = (
-            "-"
-            if diff is None or r["pairs"] < 2
-            else f"{diff['mean']:+.0f} [{diff['ci95'][0]:+.0f}, {diff['ci95'][1]:+.0f}]"
-        )
+        diff_text = "-" if r["pairs"] < 2 else _diff(diff)
         cells = [
             r["setting"],
             r["part"],
