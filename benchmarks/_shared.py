@@ -66,6 +66,11 @@ def run_meta(args: Any, **extra: Any) -> dict[str, Any]:
     }
 
 
+def signed(x: float) -> str:
+    """``x`` rounded to a signed whole number, for differences in points; one that rounds to 0 is ``+0``, not ``-0``."""
+    return f"{round(x) + 0:+d}"
+
+
 def write_json(path: Path, data: Any, indent: int = 2) -> None:
     """Write ``data`` as JSON atomically (a killed run never leaves half a results file)."""
     path.parent.mkdir(parents=True, exist_ok=True)

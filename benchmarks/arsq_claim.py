@@ -36,8 +36,10 @@ from typing import Any
 from sb3_c2f.benchmark import report
 
 try:  # run as a script (python benchmarks/arsq_claim.py) or as a module (python -m benchmarks.arsq_claim)
+    from _shared import signed
     from suboptimal_data import QUALITIES, _values, compare
 except ImportError:
+    from benchmarks._shared import signed
     from benchmarks.suboptimal_data import QUALITIES, _values, compare
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -196,13 +198,8 @@ def _num(x: float | None, unit: str = "") -> str:
     return "-" if x is None else f"{x:.0f}{unit}"
 
 
-def _signed(x: float) -> str:
-    """``x`` rounded to a signed whole number; a value that rounds to 0 is ``+0``, not ``-0``."""
-    return f"{round(x) + 0:+d}"
-
-
 def _diff(d: dict[str, Any] | None) -> str:
-    return "-" if d is None else f"{_signed(d['mean'])} [{_signed(d['ci95'][0])}, {_signed(d['ci95'][1])}]"
+    return "-" if d is None else f"{signed(d['mean'])} [{signed(d['ci95'][0])}, {signed(d['ci95'][1])}]"
 
 
 def _ratio(x: float | None) -> str:

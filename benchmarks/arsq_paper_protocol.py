@@ -209,7 +209,10 @@ def save_snapshot(args: argparse.Namespace, specs: list[Any]) -> int:
 def summarise(args: argparse.Namespace) -> dict[str, Any]:
     """Final normalised scores per grid and algorithm (finished runs), ARSQ - CQN, ARSQ / CQN (where CQN's mean is
     above 0 and ARSQ's not below: else None), and the steps of the SAC run behind each task's datasets."""
-    from c2f_envs.datasets import locomotion
+    import json
+
+    import minari
+
     from sb3_c2f.benchmark import report
 
     summary: dict[str, Any] = {"grids": {}, "paper_ratios": PAPER_RATIOS}
@@ -229,11 +232,13 @@ def summarise(args: argparse.Namespace) -> dict[str, Any]:
         ratio = grid.get("arsq_over_cqn")
         if ratio is not None and (grid["mean"]["cqn"] <= 0 or grid["mean"]["arsq"] < 0):
             grid["arsq_over_cqn"] = None  # a ratio of normalised scores says something only when both are >= 0
+    # The datasets' metadata record their SAC run's length: on a fresh machine (datasets made from the committed
+    # action files) the SAC run itself is absent.
     summary["sac_steps"] = {}
-    for task in sorted({task_of(d) for _, d, _ in grids(args)}):
-        folder = Path(args.references) / task
-        if (folder / "progress.json").exists():
-            summary["sac_steps"][task] = locomotion.ReferenceRun.read(folder).steps
+    for _, dataset, _ in grids(args):
+        if task_of(dataset) not in summary["sac_steps"] and dataset_id(dataset) in minari.list_local_datasets():
+            info = json.loads(minari.load_dataset(dataset_id(dataset)).storage.metadata["c2f_dataset"])
+            summary["sac_steps"][task_of(dataset)] = int(info["sac_steps"])
     return summary
 
 

@@ -48,7 +48,7 @@ import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from _shared import restore_demos, restore_runs, snapshot  # noqa: E402
+from _shared import restore_demos, restore_runs, signed, snapshot  # noqa: E402
 
 #: ``choose_tasks`` on ``benchmarks/results/bc_ceiling.json`` (``tests/test_h2h_fair_script.py`` checks it).
 OPEN_TASKS: tuple[str, ...] = (
@@ -179,8 +179,8 @@ def diff(c: dict[str, Any]) -> str:
     """A :func:`paired_difference` in points: the mean, its interval, the seeds and the verdict."""
     if c["diff"] is None:
         return "-"
-    ci = "" if c["ci95"] is None else f" [{100 * c['ci95'][0]:+.0f}, {100 * c['ci95'][1]:+.0f}]"
-    return f"{100 * c['diff']:+.0f}{ci} ({c['seeds']} seed{'s' * (c['seeds'] != 1)}): {c['verdict']}"
+    ci = "" if c["ci95"] is None else f" [{signed(100 * c['ci95'][0])}, {signed(100 * c['ci95'][1])}]"
+    return f"{signed(100 * c['diff'])}{ci} ({c['seeds']} seed{'s' * (c['seeds'] != 1)}): {c['verdict']}"
 
 
 def seed_mean(values: dict[int, float]) -> dict[str, Any]:

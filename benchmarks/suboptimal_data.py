@@ -48,6 +48,11 @@ from sb3_c2f.benchmark.cli import dataset_path
 from sb3_c2f.benchmark.runner import env_dir_name, read_json
 from sb3_c2f.common.demos import load_episodes
 
+try:  # run as a script (python benchmarks/suboptimal_data.py) or as a module (python -m benchmarks.suboptimal_data)
+    from _shared import restore_runs, signed, snapshot
+except ImportError:
+    from benchmarks._shared import restore_runs, signed, snapshot
+
 RESULTS = Path(__file__).resolve().parent / "results"
 TASKS = ("C2F/MW-drawer-open-v3", "C2F/MW-button-press-v3", "C2F/MW-door-open-v3", "C2F/MW-pick-place-v3")
 QUALITIES = ("noisy", "mixed", "replay")
@@ -88,11 +93,6 @@ def run_quality(args: argparse.Namespace, quality: str) -> int:
     """One quality's grid through the runner, with its snapshot (``--snapshot``/<run folder>): the finished runs
     restored first where this machine's dataset file has the digest they were made on, the snapshot written after
     (the grids span sessions, and a new machine keeps no ``runs/``)."""
-    try:  # run as a script (python benchmarks/suboptimal_data.py) or as a module (python -m benchmarks....)
-        from _shared import restore_runs
-    except ImportError:
-        from benchmarks._shared import restore_runs
-
     from sb3_c2f.benchmark import cli
 
     argv = runner_argv(args, quality)
@@ -109,11 +109,6 @@ def run_quality(args: argparse.Namespace, quality: str) -> int:
 
 def save_snapshot(args: argparse.Namespace, quality: str) -> int:
     """Write one quality's snapshot (``--snapshot``/<run folder>) of the runs finished in its run folder."""
-    try:
-        from _shared import snapshot
-    except ImportError:
-        from benchmarks._shared import snapshot
-
     from sb3_c2f.benchmark import cli
 
     folder = run_folder(args, quality)
@@ -254,8 +249,8 @@ def markdown(summary: dict[str, Any], command: str) -> str:
         for phase, agg in phases.items():
             diff = agg.get("arsq_minus_cqn")
             diff_text = "-" if diff is None else (
-                f"{100 * diff['mean']:+.0f} pp [{100 * diff['ci95'][0]:+.0f}, {100 * diff['ci95'][1]:+.0f}]"
-                if np.isfinite(diff["ci95"][0]) else f"{100 * diff['mean']:+.0f} pp"
+                f"{signed(100 * diff['mean'])} pp [{signed(100 * diff['ci95'][0])}, {signed(100 * diff['ci95'][1])}]"
+                if np.isfinite(diff["ci95"][0]) else f"{signed(100 * diff['mean'])} pp"
             )  # fmt: skip
             ratio = agg.get("arsq_over_cqn")
             lines.append(

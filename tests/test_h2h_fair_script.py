@@ -76,6 +76,11 @@ def test_snapshot_keeps_the_finished_runs_light_files_and_restore_brings_them_ba
     assert np.array_equal(np.load(fresh / "demos" / "task_10.npz")["actions"], np.arange(6.0))
 
 
+def test_differences_in_points_print_signed_and_never_minus_zero():
+    signed = load_benchmark_script("_shared").signed
+    assert [signed(x) for x in (-0.4, 0.0, 0.4, -0.6, 12.7, -19.2)] == ["+0", "+0", "+0", "-1", "+13", "-19"]
+
+
 def test_restore_brings_back_only_the_runs_whose_data_has_the_recorded_digest(tmp_path, capsys):
     """A snapshot without the (large) data file: a fresh folder restores a run only where the data it makes again
     has the digest the snapshot recorded; different or missing data: the run is not restored, and it says why."""

@@ -298,10 +298,11 @@ def test_paper_protocol_describe_lists_the_datasets_made_and_their_sac_run(run, 
 
 @pytest.mark.slow
 def test_paper_protocol_script_makes_the_dataset_runs_its_grid_and_summarises(run, tmp_path, monkeypatch, capsys):
-    """benchmarks/arsq_paper_protocol.py end to end at a tiny size: the dataset from the SAC run, the runner's
+    """benchmarks/arsq_paper_protocol.py end to end at a tiny size: the dataset from its action file, the runner's
     grid with the dataset's configs, the summary of normalised scores (issue 24); its snapshot restored elsewhere."""
     import json
 
+    import minari
     from conftest import load_benchmark_script
 
     from sb3_c2f.benchmark import algos
@@ -331,8 +332,10 @@ def test_paper_protocol_script_makes_the_dataset_runs_its_grid_and_summarises(ru
         assert grid["mean"][row["algo"]] == pytest.approx(row["final"])  # one seed: the mean is the run
     text = (tmp_path / "results" / "arsq_paper_protocol.md").read_text()
     assert "| hopper-medium | 1 |" in text and "500k" in text
-    # The SAC run's real length, whatever --reference-steps says (0: never train); no ratio without an ARSQ row.
-    steps = locomotion.ReferenceRun.read(run.folder).steps  # as it stands now (an earlier test may resume it)
+    # The length of the SAC run the dataset came from, as its metadata records it: here the committed action file's
+    # (benchmarks/data/locomotion/), not the tiny run --references points at. No ratio without an ARSQ row.
+    steps = json.loads(minari.load_dataset("c2f/hopper/medium-v0").storage.metadata["c2f_dataset"])["sac_steps"]
+    assert steps == 300_000 != locomotion.ReferenceRun.read(run.folder).steps
     assert record["sac_steps"] == {"Hopper-v5": steps} and f"Hopper-v5 {steps:,} steps" in text
     assert grid.get("arsq_over_cqn") is None
     with pytest.raises(SystemExit, match="not a dataset of the protocol"):
@@ -342,11 +345,13 @@ def test_paper_protocol_script_makes_the_dataset_runs_its_grid_and_summarises(ru
     kept = tmp_path / "snapshot" / "hopper-medium" / "runs"
     assert sorted(p.parent.parent.name for p in kept.glob("*/*/run.json")) == ["bc", "cqn"]
     assert (kept / "demos.json").exists()  # the data's digest (the file itself too, at this tiny size)
-    fresh = [*argv[: argv.index("--runs") + 1], str(tmp_path / "fresh"), *argv[argv.index("--runs") + 2 :]]
+    # No SAC run there (the datasets come from their action files): the summary reads its length from the dataset.
+    fresh = [*argv, "--runs", str(tmp_path / "fresh"), "--references", str(tmp_path / "no-sac-runs")]
     capsys.readouterr()
     assert script.main(fresh) == 0
     printed = capsys.readouterr().out
     assert "restored 2 finished runs" in printed and "not restored" not in printed
+    assert json.loads((tmp_path / "results" / "arsq_paper_protocol.json").read_text())["sac_steps"] == {TASK: steps}
     assert not list((tmp_path / "fresh" / "hopper-medium").glob("*/*/checkpoint*"))  # nothing trained here
 
 
