@@ -398,7 +398,31 @@ def describe_markdown(record: dict[str, Any]) -> str:
 
 
 def _cell(value: float | None) -> str:
-    return "-" if value is None or not math.isfinite(value) else f"{value:.1f}"
+    return "-" if value is None or not math.isfinite(value) else f"{round(value, 1) + 0.0:.1f}"  # never -0.0
+
+
+def curves_markdown(summary: dict[str, Any], algos: list[str]) -> list[str]:
+    """The mean learning curve of each grid's algorithms (their finished runs): whether a score was still rising
+    when the budget ran out, which a short budget's final scores alone do not say."""
+    import numpy as np
+
+    steps = next((r["timesteps"] for g in summary["grids"].values() for r in g["rows"]), None)
+    if steps is None:
+        return []
+    lines = [
+        "",
+        "Mean score at each evaluation (the algorithm's finished runs; BC is trained before step 0, then fixed):",
+        "",
+        f"| grid | algo | seeds | {' | '.join(f'{t:,}' for t in steps)} |",
+        "|---|---|---|" + "---|" * len(steps),
+    ]
+    for name, grid in summary["grids"].items():
+        for algo in algos:
+            curves = [r["curve"] for r in grid["rows"] if r["algo"] == algo and r["timesteps"] == steps]
+            if curves:
+                mean = np.mean(curves, axis=0)
+                lines.append(f"| {name} | {algo} | {len(curves)} | {' | '.join(_cell(float(v)) for v in mean)} |")
+    return lines
 
 
 def markdown(summary: dict[str, Any], meta: dict[str, Any]) -> str:
@@ -434,6 +458,7 @@ def markdown(summary: dict[str, Any], meta: dict[str, Any]) -> str:
         f"The paper's ratios of ARSQ's score to CQN's: {PAPER_RATIOS['all']}x over the nine datasets, about "
         f"{PAPER_RATIOS['bottom30']}x with the bottom 30% of the data as BC data. A ratio is given only where CQN's "
         "mean score is above 0 and ARSQ's not below (n/a otherwise); the difference and its interval always.",
+        *curves_markdown(summary, algos),
     ]
     return "\n".join(lines) + "\n"
 

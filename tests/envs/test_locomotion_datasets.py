@@ -186,6 +186,27 @@ def test_paper_protocol_script_builds_one_runner_grid_per_dataset():
     assert len(script.grids(script.parser().parse_args(["--walker", "--bottom30", ""]))) == 9
 
 
+def test_paper_protocol_summary_shows_each_grids_mean_learning_curve():
+    """A short budget's final scores do not say whether a method was still rising: the summary's curve table does
+    (mean over each algorithm's finished runs, exact; a mean that rounds to zero prints 0.0, not -0.0)."""
+    from conftest import load_benchmark_script
+
+    script = load_benchmark_script("arsq_paper_protocol")
+    steps = [0, 5, 10]
+    rows = [
+        {"algo": "cqn", "seed": 0, "curve": [0.0, 10.0, 30.0], "timesteps": steps},
+        {"algo": "cqn", "seed": 1, "curve": [-0.02, 20.0, 10.0], "timesteps": steps},
+        {"algo": "bc", "seed": 0, "curve": [25.0, 25.0, 25.0], "timesteps": steps},
+    ]
+    summary = {"grids": {"hopper-medium": {"rows": rows}, "halfcheetah-medium": {"rows": []}}}
+    assert script.curves_markdown(summary, ["arsq", "cqn", "bc"])[-3:] == [
+        "|---|---|---|---|---|---|",
+        "| hopper-medium | cqn | 2 | 0.0 | 15.0 | 20.0 |",
+        "| hopper-medium | bc | 1 | 25.0 | 25.0 | 25.0 |",
+    ]
+    assert script.curves_markdown({"grids": {"hopper-medium": {"rows": []}}}, ["cqn"]) == []
+
+
 def test_paper_protocol_makes_every_dataset_first_then_runs_seed_tiers(tmp_path, monkeypatch):
     """Every dataset is made before any run; then one pool (one ``run_grid`` call, no report of its own) with
     seed 0 of every grid first, then seed 1; then each grid that has runs gets one report over all of them."""
@@ -331,7 +352,7 @@ def test_paper_protocol_script_makes_the_dataset_runs_its_grid_and_summarises(ru
         assert row["final"] == pytest.approx(100 * (result["final_return"] - refs[0]) / (refs[1] - refs[0]))
         assert grid["mean"][row["algo"]] == pytest.approx(row["final"])  # one seed: the mean is the run
     text = (tmp_path / "results" / "arsq_paper_protocol.md").read_text()
-    assert "| hopper-medium | 1 |" in text and "500k" in text
+    assert "| hopper-medium | 1 |" in text and "500k" in text and "| hopper-medium | cqn | 1 | " in text
     # The length of the SAC run the dataset came from, as its metadata records it: here the committed action file's
     # (benchmarks/data/locomotion/), not the tiny run --references points at. No ratio without an ARSQ row.
     steps = json.loads(minari.load_dataset("c2f/hopper/medium-v0").storage.metadata["c2f_dataset"])["sac_steps"]
