@@ -151,6 +151,24 @@ def grids(args: argparse.Namespace) -> list[tuple[str, str, str]]:
     return out
 
 
+def grid_state(folder: Path) -> str:
+    """How far a grid's runs got: the finished ones, and the env steps of the others (their last progress record;
+    ``started``, not ``running``: a run whose process ended with the session says ``running`` too)."""
+    import json
+
+    finished, started = [], []
+    for path in sorted(folder.glob("*/*/run.json")):
+        run, info = path.parent, json.loads(path.read_text())
+        status, label = info.get("status"), f"{run.parent.name} seed {info['settings']['seed']}"
+        if status == "finished":
+            finished.append(label)
+        else:
+            progress = run / "progress.json"
+            steps = json.loads(progress.read_text()).get("timesteps", 0) if progress.exists() else 0
+            started.append(f"{label} at {steps:,} steps" + (" (failed)" if status == "failed" else ""))
+    return f"finished: {', '.join(finished) or 'none'}; started: {', '.join(started) or 'none'}"
+
+
 def runner_argv(
     args: argparse.Namespace, name: str, dataset: str, source: str, seeds: list[int] | None = None
 ) -> list[str]:
@@ -518,9 +536,7 @@ def main(argv: list[str] | None = None) -> int:
             raise SystemExit(f"{name}: not a dataset of the protocol; choose from {', '.join(datasets(True))}")
     if args.list:
         for name, _, source in grids(args):
-            folder = Path(args.runs) / name
-            done = len(list(folder.glob("*/*/run.json"))) if folder.exists() else 0
-            print(f"{name}: {source}, {len(args.algos) * len(args.seeds)} runs, {done} started or finished")
+            print(f"{name}: {source}, {len(args.algos) * len(args.seeds)} runs, {grid_state(Path(args.runs) / name)}")
         return 0
     if args.estimate:
         cost = estimate(args, args.estimate)

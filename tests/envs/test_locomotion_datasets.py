@@ -207,6 +207,31 @@ def test_paper_protocol_summary_shows_each_grids_mean_learning_curve():
     assert script.curves_markdown({"grids": {"hopper-medium": {"rows": []}}}, ["cqn"]) == []
 
 
+def test_paper_protocol_list_says_which_runs_finished_and_how_far_the_others_got(tmp_path, capsys):
+    import json
+
+    from conftest import load_benchmark_script
+
+    script = load_benchmark_script("arsq_paper_protocol")
+    grid = tmp_path / "hopper-medium"
+    for algo, seed, status, steps in [("cqn", 0, "finished", 10_000), ("arsq", 0, "running", 4_951),
+                                      ("arsq", 1, "failed", None)]:  # fmt: skip
+        run = grid / algo / f"Hopper-v5_{seed + 1}"
+        run.mkdir(parents=True)
+        (run / "run.json").write_text(json.dumps({"status": status, "settings": {"seed": seed}}))
+        if steps is not None:
+            (run / "progress.json").write_text(json.dumps({"status": status, "timesteps": steps}))
+    assert script.grid_state(grid) == (
+        "finished: cqn seed 0; started: arsq seed 0 at 4,951 steps, arsq seed 1 at 0 steps (failed)"
+    )
+    assert script.grid_state(tmp_path / "none") == "finished: none; started: none"
+    assert script.main(["--runs", str(tmp_path), "--datasets", "hopper-medium", "--bottom30", "", "--list"]) == 0
+    assert capsys.readouterr().out == (
+        "hopper-medium: minari:c2f/hopper/medium-v0, 6 runs, finished: cqn seed 0; started: arsq seed 0 at 4,951 "
+        "steps, arsq seed 1 at 0 steps (failed)\n"
+    )
+
+
 def test_paper_protocol_makes_every_dataset_first_then_runs_seed_tiers(tmp_path, monkeypatch):
     """Every dataset is made before any run; then one pool (one ``run_grid`` call, no report of its own) with
     seed 0 of every grid first, then seed 1; then each grid that has runs gets one report over all of them."""
