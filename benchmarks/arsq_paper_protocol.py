@@ -214,12 +214,14 @@ def run_tiers(args: argparse.Namespace) -> None:
 def save_snapshot(args: argparse.Namespace, specs: list[Any]) -> int:
     """Each grid's reports, data digests and finished runs' small files in ``--snapshot``/<grid> (the datasets
     themselves stay out: a fresh machine makes them again from their action files, and restores only the runs whose data
-    has the recorded digest); returns the number of finished runs kept."""
+    has the recorded digest), and the summary of those runs in ``--snapshot``; returns the number of finished runs
+    kept."""
     kept = 0
     for name, _, _ in grids(args):
         grid = [spec for spec in specs if Path(spec.out).name == name]
         if (Path(args.runs) / name).exists():
             kept += snapshot(Path(args.runs) / name, Path(args.snapshot) / name, grid)
+    write_summary(args, Path(args.snapshot))  # the state of the grids the snapshot holds, partial or not
     print(f"snapshot: {kept} finished runs -> {args.snapshot}", flush=True)
     return kept
 
@@ -460,6 +462,12 @@ def markdown(summary: dict[str, Any], meta: dict[str, Any]) -> str:
         "Score: D4RL's normalised score of the last evaluation (100 = the SAC run's best "
         "checkpoint), mean over the seeds every algorithm finished.",
         "",
+    ]
+    finished = sum(len(g["rows"]) for g in summary["grids"].values())
+    planned = len(summary["grids"]) * len(algos) * len(args["seeds"])
+    if finished < planned:
+        lines += [f"**Partial: {finished} of {planned} runs finished** (the others not yet run).", ""]
+    lines += [
         f"| grid | pairs | {' | '.join(algos)} | ARSQ - CQN [95% CI] | ARSQ / CQN |",
         "|---|---|" + "---|" * (len(algos) + 2),
     ]
@@ -510,7 +518,11 @@ def parser() -> argparse.ArgumentParser:
         default=str(RESULTS / "arsq_protocol"),
         help="the grids' committed snapshot: restored into --runs before running, written after ('' none)",
     )
-    p.add_argument("--snapshot-only", action="store_true", help="only write the snapshot of --runs")
+    p.add_argument(
+        "--snapshot-only",
+        action="store_true",
+        help="only write the snapshot of --runs, with the summary of its finished runs (arsq_paper_protocol.*) in it",
+    )
     p.add_argument("--list", action="store_true", help="print the grids and their state, run nothing")
     p.add_argument("--summary-only", action="store_true", help="summarise the grids' finished runs only")
     p.add_argument(
@@ -566,14 +578,18 @@ def main(argv: list[str] | None = None) -> int:
         (Path(args.results) / "locomotion_datasets.md").write_text(describe_markdown(record))
         print(describe_markdown(record))
         return 0
+    print(write_summary(args, Path(args.results)))
+    return 0
+
+
+def write_summary(args: argparse.Namespace, folder: Path) -> str:
+    """Summarise the grids' finished runs into ``folder``/arsq_paper_protocol.{json,md}; returns the markdown."""
     summary = summarise(args)
     meta = run_meta(args, machine=machine())
-    record = {"meta": meta, **summary}
-    results = Path(args.results)
-    write_json(results / "arsq_paper_protocol.json", record)
-    (results / "arsq_paper_protocol.md").write_text(markdown(summary, meta))
-    print(markdown(summary, meta))
-    return 0
+    write_json(folder / "arsq_paper_protocol.json", {"meta": meta, **summary})
+    text = markdown(summary, meta)
+    (folder / "arsq_paper_protocol.md").write_text(text)
+    return text
 
 
 if __name__ == "__main__":

@@ -186,7 +186,7 @@ def test_paper_protocol_script_builds_one_runner_grid_per_dataset():
     assert len(script.grids(script.parser().parse_args(["--walker", "--bottom30", ""]))) == 9
 
 
-def test_paper_protocol_summary_shows_each_grids_mean_learning_curve():
+def test_paper_protocol_summary_shows_each_grids_mean_learning_curve_and_says_when_partial():
     """A short budget's final scores do not say whether a method was still rising: the summary's curve table does
     (mean over each algorithm's finished runs, exact; a mean that rounds to zero prints 0.0, not -0.0)."""
     from conftest import load_benchmark_script
@@ -205,6 +205,14 @@ def test_paper_protocol_summary_shows_each_grids_mean_learning_curve():
         "| hopper-medium | bc | 1 | 25.0 | 25.0 | 25.0 |",
     ]
     assert script.curves_markdown({"grids": {"hopper-medium": {"rows": []}}}, ["cqn"]) == []
+    # A summary of unfinished grids says so at the top: 3 of 2 grids x 3 algorithms x 2 seeds.
+    args = {"algos": ["arsq", "cqn", "bc"], "seeds": [0, 1], "steps": 10, "eval_every": 5, "eval_episodes": 1,
+            "dataset_steps": 60, "conf_root": "c"}  # fmt: skip
+    meta = {"command": "python benchmarks/arsq_paper_protocol.py", "commit": "0" * 40, "machine": "m", "args": args}
+    grids = {name: {**grid, "pairs": 0, "mean": {}} for name, grid in summary["grids"].items()}
+    text = script.markdown({"grids": grids, "pooled": {}}, meta)
+    assert "**Partial: 3 of 12 runs finished** (the others not yet run)." in text
+    assert "| hopper-medium | cqn | 2 | 0.0 | 15.0 | 20.0 |" in text
 
 
 def test_paper_protocol_list_says_which_runs_finished_and_how_far_the_others_got(tmp_path, capsys):
@@ -378,6 +386,7 @@ def test_paper_protocol_script_makes_the_dataset_runs_its_grid_and_summarises(ru
         assert grid["mean"][row["algo"]] == pytest.approx(row["final"])  # one seed: the mean is the run
     text = (tmp_path / "results" / "arsq_paper_protocol.md").read_text()
     assert "| hopper-medium | 1 |" in text and "500k" in text and "| hopper-medium | cqn | 1 | " in text
+    assert "Partial" not in text  # every run of the grid finished
     # The length of the SAC run the dataset came from, as its metadata records it: here the committed action file's
     # (benchmarks/data/locomotion/), not the tiny run --references points at. No ratio without an ARSQ row.
     steps = json.loads(minari.load_dataset("c2f/hopper/medium-v0").storage.metadata["c2f_dataset"])["sac_steps"]
@@ -391,6 +400,8 @@ def test_paper_protocol_script_makes_the_dataset_runs_its_grid_and_summarises(ru
     kept = tmp_path / "snapshot" / "hopper-medium" / "runs"
     assert sorted(p.parent.parent.name for p in kept.glob("*/*/run.json")) == ["bc", "cqn"]
     assert (kept / "demos.json").exists()  # the data's digest (the file itself too, at this tiny size)
+    # The snapshot has the summary of the runs it holds (at a session's end: of the grids so far).
+    assert (tmp_path / "snapshot" / "arsq_paper_protocol.md").read_text().split("\n")[3:] == text.split("\n")[3:]
     # No SAC run there (the datasets come from their action files): the summary reads its length from the dataset.
     fresh = [*argv, "--runs", str(tmp_path / "fresh"), "--references", str(tmp_path / "no-sac-runs")]
     capsys.readouterr()
