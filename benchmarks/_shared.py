@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import shutil
@@ -67,8 +68,15 @@ def run_meta(args: Any, **extra: Any) -> dict[str, Any]:
 
 
 def signed(x: float) -> str:
-    """``x`` rounded to a signed whole number, for differences in points; one that rounds to 0 is ``+0``, not ``-0``."""
-    return f"{round(x) + 0:+d}"
+    """``x`` rounded to a signed whole number, for differences in points; one that rounds to 0 is ``+0``, not ``-0``
+    (``nan`` stays ``nan``)."""
+    return f"{round(x) + 0:+d}" if math.isfinite(x) else f"{x:+.0f}"
+
+
+def write_text(path: Path, text: str) -> None:
+    """Write a text file atomically, as :func:`write_json` does."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write(path, path.suffix or "txt", lambda f: f.write(text.encode()))
 
 
 def write_json(path: Path, data: Any, indent: int = 2) -> None:

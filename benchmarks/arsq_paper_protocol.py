@@ -51,7 +51,7 @@ from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from _shared import RESULTS, add_numbers, machine, restore_runs, run_meta, snapshot, write_json  # noqa: E402
+from _shared import RESULTS, add_numbers, machine, restore_runs, run_meta, snapshot, write_json, write_text  # noqa: E402
 from suboptimal_data import compare  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -588,7 +588,7 @@ def write_summary(args: argparse.Namespace, folder: Path) -> str:
     meta = run_meta(args, machine=machine())
     write_json(folder / "arsq_paper_protocol.json", {"meta": meta, **summary})
     text = markdown(summary, meta)
-    (folder / "arsq_paper_protocol.md").write_text(text)
+    write_text(folder / "arsq_paper_protocol.md", text)
     return text
 
 

@@ -79,6 +79,7 @@ def test_snapshot_keeps_the_finished_runs_light_files_and_restore_brings_them_ba
 def test_differences_in_points_print_signed_and_never_minus_zero():
     signed = load_benchmark_script("_shared").signed
     assert [signed(x) for x in (-0.4, 0.0, 0.4, -0.6, 12.7, -19.2)] == ["+0", "+0", "+0", "-1", "+13", "-19"]
+    assert signed(float("nan")) == "+nan"
 
 
 def test_restore_brings_back_only_the_runs_whose_data_has_the_recorded_digest(tmp_path, capsys):
