@@ -466,7 +466,7 @@ def markdown(summary: dict[str, Any], meta: dict[str, Any]) -> str:
     finished = sum(len(g["rows"]) for g in summary["grids"].values())
     planned = len(summary["grids"]) * len(algos) * len(args["seeds"])
     if finished < planned:
-        lines += [f"**Partial: {finished} of {planned} runs finished** (the others not yet run).", ""]
+        lines += [f"**Partial: {finished} of {planned} runs finished** (the others have not finished yet).", ""]
     lines += [
         f"| grid | pairs | {' | '.join(algos)} | ARSQ - CQN [95% CI] | ARSQ / CQN |",
         "|---|---|" + "---|" * (len(algos) + 2),

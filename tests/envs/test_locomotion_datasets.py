@@ -211,7 +211,7 @@ def test_paper_protocol_summary_shows_each_grids_mean_learning_curve_and_says_wh
     meta = {"command": "python benchmarks/arsq_paper_protocol.py", "commit": "0" * 40, "machine": "m", "args": args}
     grids = {name: {**grid, "pairs": 0, "mean": {}} for name, grid in summary["grids"].items()}
     text = script.markdown({"grids": grids, "pooled": {}}, meta)
-    assert "**Partial: 3 of 12 runs finished** (the others not yet run)." in text
+    assert "**Partial: 3 of 12 runs finished** (the others have not finished yet)." in text
     assert "| hopper-medium | cqn | 2 | 0.0 | 15.0 | 20.0 |" in text
 
 
