@@ -154,17 +154,16 @@ def grids(args: argparse.Namespace) -> list[tuple[str, str, str]]:
 def grid_state(folder: Path) -> str:
     """How far a grid's runs got: the finished ones, and the env steps of the others (their last progress record;
     ``started``, not ``running``: a run whose process ended with the session says ``running`` too)."""
-    import json
+    from sb3_c2f.benchmark.runner import read_json
 
     finished, started = [], []
     for path in sorted(folder.glob("*/*/run.json")):
-        run, info = path.parent, json.loads(path.read_text())
+        run, info = path.parent, read_json(path)
         status, label = info.get("status"), f"{run.parent.name} seed {info['settings']['seed']}"
         if status == "finished":
             finished.append(label)
         else:
-            progress = run / "progress.json"
-            steps = json.loads(progress.read_text()).get("timesteps", 0) if progress.exists() else 0
+            steps = (read_json(run / "progress.json") or {}).get("timesteps", 0)
             started.append(f"{label} at {steps:,} steps" + (" (failed)" if status == "failed" else ""))
     return f"finished: {', '.join(finished) or 'none'}; started: {', '.join(started) or 'none'}"
 
@@ -229,8 +228,6 @@ def save_snapshot(args: argparse.Namespace, specs: list[Any]) -> int:
 def summarise(args: argparse.Namespace) -> dict[str, Any]:
     """Final normalised scores per grid and algorithm (finished runs), ARSQ - CQN, ARSQ / CQN (where CQN's mean is
     above 0 and ARSQ's not below: else None), and the steps of the SAC run behind each task's datasets."""
-    import json
-
     import minari
 
     from sb3_c2f.benchmark import report
@@ -257,8 +254,8 @@ def summarise(args: argparse.Namespace) -> dict[str, Any]:
     summary["sac_steps"] = {}
     for _, dataset, _ in grids(args):
         if task_of(dataset) not in summary["sac_steps"] and dataset_id(dataset) in minari.list_local_datasets():
-            info = json.loads(minari.load_dataset(dataset_id(dataset)).storage.metadata["c2f_dataset"])
-            summary["sac_steps"][task_of(dataset)] = int(info["sac_steps"])
+            run = recorded_run(dataset_id(dataset), Path(args.results), task_of(dataset))
+            summary["sac_steps"][task_of(dataset)] = int(run["steps"])
     return summary
 
 
