@@ -252,8 +252,9 @@ def summarise(args: argparse.Namespace) -> dict[str, Any]:
     # The datasets' metadata record their SAC run's length: on a fresh machine (datasets made from the committed
     # action files) the SAC run itself is absent.
     summary["sac_steps"] = {}
+    local = set(minari.list_local_datasets())
     for _, dataset, _ in grids(args):
-        if task_of(dataset) not in summary["sac_steps"] and dataset_id(dataset) in minari.list_local_datasets():
+        if task_of(dataset) not in summary["sac_steps"] and dataset_id(dataset) in local:
             run = recorded_run(dataset_id(dataset), Path(args.results), task_of(dataset))
             summary["sac_steps"][task_of(dataset)] = int(run["steps"])
     return summary
@@ -572,7 +573,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.data_only or args.describe:
         record = {"meta": run_meta(args, machine=machine()), **describe(args)}
         write_json(Path(args.results) / "locomotion_datasets.json", record)
-        (Path(args.results) / "locomotion_datasets.md").write_text(describe_markdown(record))
+        write_text(Path(args.results) / "locomotion_datasets.md", describe_markdown(record))
         print(describe_markdown(record))
         return 0
     print(write_summary(args, Path(args.results)))
