@@ -60,6 +60,10 @@ QUALITIES = ("medium", "medium-replay", "medium-expert")
 ALGOS = ("arsq", "cqn", "bc")
 #: The paper's headline ratios of ARSQ's score to CQN's (abstract and Sec. 5.1, Fig. 4 and 5).
 PAPER_RATIOS = {"all": 1.62, "bottom30": 2.0}
+#: A ratio of normalised scores is given only where CQN's mean is at least this far above the random policy's 0
+#: (a tenth of the way to the expert's 100) and ARSQ's not below 0: near 0 a ratio is noise over noise (CQN's 0.6
+#: on hopper-medium-replay seed 0 made ARSQ's 12.3 a "20.9x"). The difference and its interval are always given.
+RATIO_FLOOR = 10.0
 #: ``reference_steps``: the SAC run that makes each task's datasets (trained first where missing; 0: never train).
 DEFAULTS = dict(steps=10_000, eval_every=2_000, eval_episodes=10, dataset_steps=100_000, reference_steps=300_000)
 
@@ -225,9 +229,18 @@ def save_snapshot(args: argparse.Namespace, specs: list[Any]) -> int:
     return kept
 
 
+def score_ratio(means: dict[str, float | None]) -> float | None:
+    """ARSQ's mean normalised score over CQN's, or None where CQN's is below :data:`RATIO_FLOOR`, ARSQ's below 0
+    or either is missing."""
+    arsq, cqn = means.get("arsq"), means.get("cqn")
+    if arsq is None or cqn is None or cqn < RATIO_FLOOR or arsq < 0:
+        return None
+    return arsq / cqn
+
+
 def summarise(args: argparse.Namespace) -> dict[str, Any]:
-    """Final normalised scores per grid and algorithm (finished runs), ARSQ - CQN, ARSQ / CQN (where CQN's mean is
-    above 0 and ARSQ's not below: else None), and the steps of the SAC run behind each task's datasets."""
+    """Final normalised scores per grid and algorithm (finished runs), ARSQ - CQN, ARSQ / CQN (:func:`score_ratio`)
+    and the steps of the SAC run behind each task's datasets."""
     import minari
 
     from sb3_c2f.benchmark import report
@@ -246,9 +259,7 @@ def summarise(args: argparse.Namespace) -> dict[str, Any]:
         pooled["bottom30" if name.endswith("-bottom30") else "all"].extend(rows)
     summary["pooled"] = {k: compare(v, list(args.algos), "final") for k, v in pooled.items() if v}
     for grid in [*summary["grids"].values(), *summary["pooled"].values()]:
-        ratio = grid.get("arsq_over_cqn")
-        if ratio is not None and (grid["mean"]["cqn"] <= 0 or grid["mean"]["arsq"] < 0):
-            grid["arsq_over_cqn"] = None  # a ratio of normalised scores says something only when both are >= 0
+        grid["arsq_over_cqn"] = score_ratio(grid.get("mean", {}))
     # The datasets' metadata record their SAC run's length: on a fresh machine (datasets made from the committed
     # action files) the SAC run itself is absent.
     summary["sac_steps"] = {}
@@ -481,7 +492,8 @@ def markdown(summary: dict[str, Any], meta: dict[str, Any]) -> str:
         "",
         f"The paper's ratios of ARSQ's score to CQN's: {PAPER_RATIOS['all']}x over the nine datasets, about "
         f"{PAPER_RATIOS['bottom30']}x with the bottom 30% of the data as BC data. A ratio is given only where CQN's "
-        "mean score is above 0 and ARSQ's not below (n/a otherwise); the difference and its interval always.",
+        f"mean score is at least {RATIO_FLOOR:g} and ARSQ's not below 0 (n/a otherwise: near the random policy's 0 "
+        "a ratio is noise over noise); the difference and its interval always.",
         *curves_markdown(summary, algos),
     ]
     return "\n".join(lines) + "\n"

@@ -215,6 +215,22 @@ def test_paper_protocol_summary_shows_each_grids_mean_learning_curve_and_says_wh
     assert "| hopper-medium | cqn | 2 | 0.0 | 15.0 | 20.0 |" in text
 
 
+def test_paper_protocol_gives_a_ratio_only_where_cqns_score_is_clear_of_the_random_policys():
+    """ARSQ / CQN of normalised scores: none where CQN's mean is under the floor (near 0 it is noise over noise),
+    ARSQ's is below 0 or either is missing; otherwise the plain ratio of the means."""
+    from conftest import load_benchmark_script
+
+    script = load_benchmark_script("arsq_paper_protocol")
+    assert script.RATIO_FLOOR == 10.0
+    assert script.score_ratio({"arsq": 12.3, "cqn": 0.6}) is None
+    assert script.score_ratio({"arsq": 30.0, "cqn": 9.99}) is None
+    assert script.score_ratio({"arsq": -1.0, "cqn": 40.0}) is None
+    assert script.score_ratio({"arsq": 16.1, "cqn": None}) is None
+    assert script.score_ratio({"cqn": 34.7}) is None
+    assert script.score_ratio({"arsq": 0.0, "cqn": 10.0}) == 0.0
+    assert script.score_ratio({"arsq": 16.2, "cqn": 32.4}) == pytest.approx(0.5)
+
+
 def test_paper_protocol_list_says_which_runs_finished_and_how_far_the_others_got(tmp_path, capsys):
     import json
 
