@@ -73,6 +73,18 @@ def signed(x: float) -> str:
     return f"{round(x) + 0:+d}" if math.isfinite(x) else f"{x:+.0f}"
 
 
+def ratio_of_means(arsq: float | None, cqn: float | None, floor: float) -> float | None:
+    """ARSQ's mean over CQN's (the paper's "1.62x CQN"), or None where CQN's mean is below ``floor``, ARSQ's is
+    below 0 or either is missing: near the random policy's 0 a ratio is noise over noise (6% against 3% success
+    reads "2.00x"); the paired difference and its interval say what there is to say there.
+
+    :param floor: the smallest CQN mean a ratio is given for, in the means' units (success 0.1, scores 10.0)
+    """
+    if arsq is None or cqn is None or cqn < floor or arsq < 0:
+        return None
+    return arsq / cqn
+
+
 def write_text(path: Path, text: str) -> None:
     """Write a text file atomically, as :func:`write_json` does."""
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -229,18 +229,10 @@ def save_snapshot(args: argparse.Namespace, specs: list[Any]) -> int:
     return kept
 
 
-def score_ratio(means: dict[str, float | None]) -> float | None:
-    """ARSQ's mean normalised score over CQN's, or None where CQN's is below :data:`RATIO_FLOOR`, ARSQ's below 0
-    or either is missing."""
-    arsq, cqn = means.get("arsq"), means.get("cqn")
-    if arsq is None or cqn is None or cqn < RATIO_FLOOR or arsq < 0:
-        return None
-    return arsq / cqn
-
-
 def summarise(args: argparse.Namespace) -> dict[str, Any]:
-    """Final normalised scores per grid and algorithm (finished runs), ARSQ - CQN, ARSQ / CQN (:func:`score_ratio`)
-    and the steps of the SAC run behind each task's datasets."""
+    """Final normalised scores per grid and algorithm (finished runs), ARSQ - CQN, ARSQ / CQN (where CQN's mean is
+    at least :data:`RATIO_FLOOR` and ARSQ's not below 0: else None) and the steps of the SAC run behind each task's
+    datasets."""
     import minari
 
     from sb3_c2f.benchmark import report
@@ -255,11 +247,13 @@ def summarise(args: argparse.Namespace) -> dict[str, Any]:
              "run_minutes": round(float(r.elapsed_seconds[-1]) / 60, 1)}
             for r in runs
         ]  # fmt: skip
-        summary["grids"][name] = {"dataset": source, "rows": rows, **compare(rows, list(args.algos), "final")}
+        summary["grids"][name] = {
+            "dataset": source,
+            "rows": rows,
+            **compare(rows, list(args.algos), "final", RATIO_FLOOR),
+        }
         pooled["bottom30" if name.endswith("-bottom30") else "all"].extend(rows)
-    summary["pooled"] = {k: compare(v, list(args.algos), "final") for k, v in pooled.items() if v}
-    for grid in [*summary["grids"].values(), *summary["pooled"].values()]:
-        grid["arsq_over_cqn"] = score_ratio(grid.get("mean", {}))
+    summary["pooled"] = {k: compare(v, list(args.algos), "final", RATIO_FLOOR) for k, v in pooled.items() if v}
     # The datasets' metadata record their SAC run's length: on a fresh machine (datasets made from the committed
     # action files) the SAC run itself is absent.
     summary["sac_steps"] = {}

@@ -49,9 +49,9 @@ from sb3_c2f.benchmark.runner import env_dir_name, read_json
 from sb3_c2f.common.demos import load_episodes
 
 try:  # run as a script (python benchmarks/suboptimal_data.py) or as a module (python -m benchmarks.suboptimal_data)
-    from _shared import restore_runs, signed, snapshot
+    from _shared import ratio_of_means, restore_runs, signed, snapshot
 except ImportError:
-    from benchmarks._shared import restore_runs, signed, snapshot
+    from benchmarks._shared import ratio_of_means, restore_runs, signed, snapshot
 
 RESULTS = Path(__file__).resolve().parent / "results"
 TASKS = ("C2F/MW-drawer-open-v3", "C2F/MW-button-press-v3", "C2F/MW-door-open-v3", "C2F/MW-pick-place-v3")
@@ -149,11 +149,12 @@ def _values(rows: list[dict[str, Any]], algo: str, phase: str) -> dict[tuple[str
     return {(r["task"], r["seed"]): r[phase] for r in rows if r["algo"] == algo and r[phase] is not None}
 
 
-def compare(rows: list[dict[str, Any]], algos: list[str], phase: str) -> dict[str, Any]:
+def compare(rows: list[dict[str, Any]], algos: list[str], phase: str, ratio_floor: float = 0.1) -> dict[str, Any]:
     """Mean success per algorithm over the (task, seed) pairs every algorithm finished, and ARSQ - CQN.
 
     ``arsq_minus_cqn`` is the paired difference with a Student-t 95% interval; ``arsq_over_cqn`` the
-    ratio of the means (the paper's "1.62x CQN" is such a ratio).
+    ratio of the means (the paper's "1.62x CQN" is such a ratio), None where CQN's mean is below ``ratio_floor``
+    (in the rows' units; 0.1: 10% success) or ARSQ's below 0 (:func:`_shared.ratio_of_means`).
     """
     values = {a: _values(rows, a, phase) for a in algos}
     keys = sorted(set.intersection(*(set(v) for v in values.values())))
@@ -165,7 +166,7 @@ def compare(rows: list[dict[str, Any]], algos: list[str], phase: str) -> dict[st
         diff = [values["arsq"][k] - values["cqn"][k] for k in keys]
         mean, low, high = report.mean_ci(diff)
         out["arsq_minus_cqn"] = {"mean": mean, "ci95": [low, high]}
-        out["arsq_over_cqn"] = means["arsq"] / means["cqn"] if means["cqn"] else None
+        out["arsq_over_cqn"] = ratio_of_means(means["arsq"], means["cqn"], ratio_floor)
     return out
 
 

@@ -101,6 +101,21 @@ def test_summary_pairs_runs_and_computes_offline_and_final(script, tmp_path, mon
         script.main(["--summary-only", "--runs", str(tmp_path), *small, "--conf-dir", str(DENSE_CONFIGS)])
 
 
+def test_no_ratio_where_cqns_success_is_under_ten_percent(script):
+    """6% against 3% success is not "2.00x": under a CQN mean of 10% (or with ARSQ's below 0) the ratio is None,
+    the paired difference is still given."""
+
+    def agg(arsq: list[float], cqn: list[float]) -> dict:
+        rows = [{"task": "T", "seed": s, "algo": a, "final": v}
+                for a, vals in (("arsq", arsq), ("cqn", cqn)) for s, v in enumerate(vals)]  # fmt: skip
+        return script.compare(rows, ["arsq", "cqn"], "final")
+
+    low = agg([0.05, 0.07], [0.02, 0.04])
+    assert low["arsq_over_cqn"] is None and low["arsq_minus_cqn"]["mean"] == pytest.approx(0.03)
+    assert agg([0.05, 0.15], [0.1, 0.1])["arsq_over_cqn"] == pytest.approx(1.0)  # at the floor: given
+    assert agg([0.2, 0.2], [0.0, 0.1])["arsq_over_cqn"] is None
+
+
 def test_each_quality_grid_is_snapshotted_and_restored_on_a_fresh_runs_folder(script, tmp_path, monkeypatch):
     """``--snapshot``: after each quality's grid its finished runs are kept; a fresh ``--runs`` folder (another
     machine) gets them back where its dataset file has the recorded digest, so nothing runs twice."""

@@ -221,14 +221,19 @@ def test_paper_protocol_gives_a_ratio_only_where_cqns_score_is_clear_of_the_rand
     from conftest import load_benchmark_script
 
     script = load_benchmark_script("arsq_paper_protocol")
+    ratio = load_benchmark_script("_shared").ratio_of_means
     assert script.RATIO_FLOOR == 10.0
-    assert script.score_ratio({"arsq": 12.3, "cqn": 0.6}) is None
-    assert script.score_ratio({"arsq": 30.0, "cqn": 9.99}) is None
-    assert script.score_ratio({"arsq": -1.0, "cqn": 40.0}) is None
-    assert script.score_ratio({"arsq": 16.1, "cqn": None}) is None
-    assert script.score_ratio({"cqn": 34.7}) is None
-    assert script.score_ratio({"arsq": 0.0, "cqn": 10.0}) == 0.0
-    assert script.score_ratio({"arsq": 16.2, "cqn": 32.4}) == pytest.approx(0.5)
+    assert ratio(12.3, 0.6, 10.0) is None and ratio(30.0, 9.99, 10.0) is None and ratio(-1.0, 40.0, 10.0) is None
+    assert ratio(16.1, None, 10.0) is None and ratio(None, 34.7, 10.0) is None
+    assert ratio(0.0, 10.0, 10.0) == 0.0 and ratio(16.2, 32.4, 10.0) == pytest.approx(0.5)
+
+    def grid(cqn: list[float]) -> dict:
+        rows = [{"task": "h", "seed": s, "algo": a, "final": v}
+                for a, vals in (("arsq", [12.0, 14.0]), ("cqn", cqn)) for s, v in enumerate(vals)]  # fmt: skip
+        return script.compare(rows, ["arsq", "cqn"], "final", script.RATIO_FLOOR)
+
+    assert grid([0.2, 1.0])["arsq_over_cqn"] is None  # the summary's rule: hopper-medium-replay's 0.6
+    assert grid([20.0, 32.0])["arsq_over_cqn"] == pytest.approx(0.5)
 
 
 def test_paper_protocol_list_says_which_runs_finished_and_how_far_the_others_got(tmp_path, capsys):
