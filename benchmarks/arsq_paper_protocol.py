@@ -13,7 +13,8 @@ The protocol, as the paper runs it (Liu et al. 2025, Sec. 5.1 and appendix; the 
   BC weights, temperature, Bellman weight 1.0, CQN with 1-step returns; BC trained offline only).
 - Online: the dataset in the demo store from the first step, then ``--steps`` env steps (the paper: 500k; it
   reports convergence after 25k-50k), evaluated every ``--eval-every`` steps on ``--eval-episodes`` held-out
-  episodes; the score is D4RL's normalised score (100 = the SAC run's best checkpoint, 0 = random actions).
+  episodes (checkpointed every ``--checkpoint-every``); the score is D4RL's normalised score (100 = the SAC run's
+  best checkpoint, 0 = random actions).
 - The bottom-30% study (the paper's Fig. 5): ``--bottom30 <dataset>`` adds a grid whose BC data are the dataset's
   bottom 30% of episodes by return (``minari:<id>?select=bottom30``), run after its task's other grids.
 - Budget (a CPU one, decided in issue 24; ``docs/datasets.md``): 10,000 env steps per run, the paper's batch and
@@ -65,7 +66,16 @@ PAPER_RATIOS = {"all": 1.62, "bottom30": 2.0}
 #: on hopper-medium-replay seed 0 made ARSQ's 12.3 a "20.9x"). The difference and its interval are always given.
 RATIO_FLOOR = 10.0
 #: ``reference_steps``: the SAC run that makes each task's datasets (trained first where missing; 0: never train).
-DEFAULTS = dict(steps=10_000, eval_every=2_000, eval_episodes=10, dataset_steps=100_000, reference_steps=300_000)
+#: ``checkpoint_every``: a HalfCheetah CQN run takes about 1 s per env step on one CPU thread; a run stopped between
+#: checkpoints redoes at most this many.
+DEFAULTS = dict(
+    steps=10_000,
+    eval_every=2_000,
+    eval_episodes=10,
+    checkpoint_every=500,
+    dataset_steps=100_000,
+    reference_steps=300_000,
+)
 
 
 def datasets(walker: bool) -> list[str]:
@@ -185,6 +195,7 @@ def runner_argv(
         "--steps", str(args.steps),
         "--eval-every", str(args.eval_every),
         "--eval-episodes", str(args.eval_episodes),
+        "--checkpoint-every", str(args.checkpoint_every),
         "--seeds", *map(str, args.seeds if seeds is None else seeds),
         "--out", str(Path(args.runs) / name),
         "--workers", str(args.workers),

@@ -355,6 +355,38 @@ def test_a_run_that_dies_after_a_checkpoint_resumes_there(tmp_path, tiny_conf, m
     assert info["resumed"][0]["n_demo_rows"] == state["n_demo_rows"] >= 2
 
 
+def test_checkpoints_between_evaluations_resume_on_the_evaluation_schedule(tmp_path, tiny_conf, monkeypatch):
+    """``checkpoint_every`` below ``eval_every``: checkpoints at 50, 100, 150 with no evaluation there; a run that
+    dies after the one at 150 resumes from it and still evaluates at 200 and 300, each once."""
+    from sb3_c2f.benchmark import runner
+    from sb3_c2f.common.demos import save_episodes
+
+    out = tmp_path / "bench"
+    demos = save_episodes(out / "demos" / "C2F-FineReach-v0_2.npz", c2f_envs.toy.fine_reach_demos(2))
+    spec = RunSpec(TASK, "sac", 0, 300, 200, 3, 50, str(demos), str(out), conf_dir=str(tiny_conf))
+    checkpoint = runner.RunState.checkpoint
+    saved: list[tuple[int, list[int]]] = []
+
+    def record_and_die_at_150(self, model):
+        checkpoint(self, model)
+        saved.append((int(model.num_timesteps), [p.timesteps for p in self.history.points]))
+        if model.num_timesteps >= 150:
+            raise RuntimeError("the process died here")
+
+    threads = th.get_num_threads()
+    try:
+        monkeypatch.setattr(runner.RunState, "checkpoint", record_and_die_at_150)
+        assert execute(spec)["status"] == "failed"
+        assert saved == [(50, [0]), (100, [0]), (150, [0])]
+        monkeypatch.setattr(runner.RunState, "checkpoint", checkpoint)
+        assert execute(spec)["status"] == "finished"
+    finally:
+        th.set_num_threads(threads)  # execute() set the run's thread budget in this process
+    assert load_evaluations(spec.run_dir / "evaluations.npz")["timesteps"].tolist() == [0, 200, 300]
+    info = json.loads((spec.run_dir / "run.json").read_text())
+    assert [r["timesteps"] for r in info["resumed"]] == [150]
+
+
 def _start_grid_until_a_checkpoint(tmp_path: Path, tiny_conf: Path, steps: int, backend: str = "local"):
     """A ``steps``-step SAC grid in a subprocess, returned once its run has a checkpoint at step 100 or later:
     ``(proc, cmd, run_dir, checkpoint state)``."""

@@ -107,7 +107,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-every", type=int, default=None, help="env steps between evaluations (default: steps // 6)")
     p.add_argument("--eval-episodes", type=int, default=25, help="held-out episodes per evaluation")
     p.add_argument(
-        "--checkpoint-every", type=int, default=None, help="env steps between checkpoints (default: every evaluation)"
+        "--checkpoint-every",
+        type=int,
+        default=None,
+        help="env steps between checkpoints, independent of the evaluations (default: --eval-every)",
     )
     p.add_argument("--workers", type=int, default=None, help="runs in parallel (default: min(runs, cores))")
     p.add_argument("--threads", type=int, default=None, help="torch threads per run (default: cores // workers)")

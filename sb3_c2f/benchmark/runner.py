@@ -16,8 +16,9 @@ Evaluations happen at the first rollout boundary at or after every ``eval_every`
 (after that step's update) and at the end. With ``pretrain`` (``--pretrain N``) a fresh run first
 makes ``N`` updates on the demo file's data (the offline phase of an offline-to-online run), is
 evaluated at step 0 (its offline success) and checkpointed, then learns online. Checkpoints are
-taken right after an evaluation, at the first one at or after each multiple of
-``checkpoint_every``, and hold the evaluation history up to that point. Each file is written
+taken at the first rollout boundary at or after each multiple of ``checkpoint_every`` (after that
+step's update and its evaluation, if one is due), whatever the evaluation schedule, and hold the
+evaluation history up to that point. Each file is written
 atomically and ``latest.json`` is written last, so a kill at any moment leaves the previous
 checkpoint usable. A resumed run restarts from it, drops what was
 recorded after it (evaluations, monitor rows) and redoes those steps on the same schedule.
@@ -63,7 +64,7 @@ class RunSpec:
     :param steps: env-step budget
     :param eval_every: env steps between evaluations
     :param eval_episodes: episodes per evaluation
-    :param checkpoint_every: env steps between checkpoints (taken right after an evaluation)
+    :param checkpoint_every: env steps between checkpoints (independent of ``eval_every``)
     :param demos_path: demo file (:func:`sb3_c2f.save_episodes`), the same for every algorithm and seed: the
         scripted demos, or a dataset (``--dataset``)
     :param out: output folder of the grid
@@ -258,14 +259,21 @@ class RunState:
         return min(self.spec.steps, (self.history.last_timesteps // k + 1) * k)
 
     def at_boundary(self, model: Any, final: bool = False) -> None:
-        """Evaluate (and maybe checkpoint) when the schedule says so; called after a step's update."""
+        """Evaluate, checkpoint, or both, when their schedules say so; called after a step's update.
+
+        The two schedules are independent: a checkpoint between evaluations holds the history up to the last
+        one, and the resumed run takes the next evaluation where the schedule puts it.
+        """
         t = int(model.num_timesteps)
-        if t <= self.history.last_timesteps or (t < self.next_eval() and not final):
+        due_eval = t > self.history.last_timesteps and (final or t >= self.next_eval())
+        c = self.spec.checkpoint_every
+        due_ckpt = t < self.spec.steps and t // c > self.last_ckpt // c
+        if not (due_eval or due_ckpt):
             return
         self.clock.lap_train()
-        self.evaluate(model)
-        c = self.spec.checkpoint_every
-        if t < self.spec.steps and t // c > self.last_ckpt // c:
+        if due_eval:
+            self.evaluate(model)
+        if due_ckpt:
             self.checkpoint(model)
         self.clock.lap_other()
 

@@ -177,8 +177,8 @@ def test_paper_protocol_script_builds_one_runner_grid_per_dataset():
     argv = [
         "--tasks", "Hopper-v5", "--algos", "arsq", "cqn", "bc", "--dataset", source, "--bc-data", "all",
         "--conf-dir", "c/hopper-medium-replay", "--steps", "10000", "--eval-every", "2000", "--eval-episodes", "10",
-        "--seeds", "0", "1", "--out", "r/hopper-medium-replay-bottom30", "--workers", "2", "--threads", "1",
-        "--no-progress",
+        "--checkpoint-every", "500", "--seeds", "0", "1", "--out", "r/hopper-medium-replay-bottom30", "--workers", "2",
+        "--threads", "1", "--no-progress",
     ]  # fmt: skip
     assert script.runner_argv(args, name, dataset, source) == argv
     seed_1 = script.runner_argv(args, name, dataset, source, [1])  # one seed tier
