@@ -117,13 +117,42 @@ def specs(args: argparse.Namespace, tiers: Sequence[int]) -> list[Any]:
     return [by_key[(task, algo, seed)] for _, task, algo, seed in planned(tiers)]
 
 
-def paired_difference(mine: dict[int, float], other: dict[int, float]) -> dict[str, Any]:
+#: Two-sided 95% quantile of the normal distribution (the evaluation-noise bound of :func:`paired_difference`).
+Z95 = 1.959964
+
+
+def evaluation_noise(mine: Sequence[float], other: Sequence[float], episodes: tuple[int, int]) -> float:
+    """Half-width at 95% of the mean paired difference of success rates that the evaluations' own binomial noise
+    gives when the two methods are equally good: per seed the two rates pooled (the two-proportion test's null),
+    variance ``p (1 - p) (1 / n1 + 1 / n2)``, for the mean over ``k`` seeds summed and divided by ``k ** 2``.
+
+    A seed's difference varies at least this much from one set of evaluation episodes to another, whatever the
+    seeds' own spread: three seeds that happen to agree make a narrow t-interval, not a sure difference.
+
+    :param mine: one method's success rate per seed
+    :param other: the other method's, seed by seed
+    :param episodes: evaluation episodes per run of each method
+    """
+    n1, n2 = episodes
+    pooled = (np.asarray(mine) * n1 + np.asarray(other) * n2) / (n1 + n2)
+    variance = float(np.sum(pooled * (1 - pooled)) * (1 / n1 + 1 / n2)) / len(pooled) ** 2
+    return Z95 * variance**0.5
+
+
+def paired_difference(
+    mine: dict[int, float], other: dict[int, float], episodes: tuple[int, int] | None = None
+) -> dict[str, Any]:
     """``mine`` minus ``other`` (CQN minus a baseline, or one setting minus another) over the seeds both finished
     (the runs share demos and evaluation seeds): the mean, its Student-t 95% interval and the verdict.
 
     The same difference on every seed (8% against 4% twice: two successful episodes of 25 against one) gives a
     t-interval of zero width, which would call any such difference certain: there is no interval then, and no
     verdict (``"n/a (the same difference on every seed)"``), as with a single pair.
+
+    With ``episodes`` (evaluation episodes per run of each; success rates only) the result also holds
+    ``noise95``, :func:`evaluation_noise`, and ``beyond_noise``: whether the difference is larger than it. The
+    verdict is the t-interval's alone (the rule the grid was read with); ``beyond_noise`` False beside an "ahead"
+    or "behind" marks a verdict that the evaluation episodes' noise alone could have given.
     """
     from sb3_c2f.benchmark.report import mean_ci
 
@@ -132,12 +161,17 @@ def paired_difference(mine: dict[int, float], other: dict[int, float]) -> dict[s
         return {"seeds": 0, "diff": None, "ci95": None, "verdict": "n/a"}
     diffs = [mine[s] - other[s] for s in seeds]
     diff, low, high = mean_ci(diffs)
+    noise: dict[str, Any] = {}
+    if episodes is not None:
+        bound = evaluation_noise([mine[s] for s in seeds], [other[s] for s in seeds], episodes)
+        noise = {"noise95": bound, "beyond_noise": bool(abs(diff) > bound)}
     if len(seeds) < 2:
-        return {"seeds": 1, "diff": diff, "ci95": None, "verdict": "n/a"}  # no interval from one pair
+        return {"seeds": 1, "diff": diff, "ci95": None, "verdict": "n/a", **noise}  # no interval from one pair
     if np.ptp(diffs) < 1e-9:
-        return {"seeds": len(seeds), "diff": diff, "ci95": None, "verdict": "n/a (the same difference on every seed)"}
+        same = "n/a (the same difference on every seed)"
+        return {"seeds": len(seeds), "diff": diff, "ci95": None, "verdict": same, **noise}
     verdict = "ahead" if low > 0 else "behind" if high < 0 else "level (CI includes 0)"
-    return {"seeds": len(seeds), "diff": diff, "ci95": [low, high], "verdict": verdict}
+    return {"seeds": len(seeds), "diff": diff, "ci95": [low, high], "verdict": verdict, **noise}
 
 
 def claims(
@@ -152,20 +186,27 @@ def claims(
     :param task_list: the tasks, in the table's order (default: this grid's, :func:`tasks`)
     :param baselines: the RL baselines with a BC term (default: :data:`FAIR_BASELINES`)
     """
-    finals: dict[tuple[str, str], dict[int, float]] = {}
+    finals: dict[tuple[str, str | None], dict[int, float]] = {}
+    episodes: dict[tuple[str, str | None], int] = {}  # the fewest evaluation episodes of a (task, algo)'s runs
     for r in runs:
         if r.finished:
             finals.setdefault((r.task, r.algo), {})[r.seed] = r.final_success
+            episodes[(r.task, r.algo)] = min(r.eval_episodes, episodes.get((r.task, r.algo), r.eval_episodes))
+
+    def versus(task: str, other: str | None) -> dict[str, Any]:
+        n1, n2 = episodes.get((task, "cqn")), episodes.get((task, other))
+        pair = (n1, n2) if n1 and n2 else None
+        return paired_difference(finals.get((task, "cqn"), {}), finals.get((task, other), {}), pair)
+
     rows = []
     for task in task_list or tasks():
-        cqn = finals.get((task, "cqn"), {})
         fair = {a: finals[(task, a)] for a in baselines if (task, a) in finals}
         best = max(fair, key=lambda a: float(np.mean(list(fair[a].values()))), default=None)
         row: dict[str, Any] = {"task": task, "strongest_fair_baseline": best}
-        for name, values in (("cqn", cqn), ("bc", finals.get((task, "bc"), {})), ("fair", fair.get(best, {}))):
-            row[name] = seed_mean(values)
-        row["cqn_minus_bc"] = paired_difference(cqn, finals.get((task, "bc"), {}))
-        row["cqn_minus_fair"] = paired_difference(cqn, fair.get(best, {}))
+        for name, algo in (("cqn", "cqn"), ("bc", "bc"), ("fair", best)):
+            row[name] = seed_mean(finals.get((task, algo), {}))
+        row["cqn_minus_bc"] = versus(task, "bc")
+        row["cqn_minus_fair"] = versus(task, best)
         rows.append(row)
     return rows
 
@@ -180,7 +221,11 @@ def diff(c: dict[str, Any]) -> str:
     if c["diff"] is None:
         return "-"
     ci = "" if c["ci95"] is None else f" [{signed(100 * c['ci95'][0])}, {signed(100 * c['ci95'][1])}]"
-    return f"{signed(100 * c['diff'])}{ci} ({c['seeds']} seed{'s' * (c['seeds'] != 1)}): {c['verdict']}"
+    noise = ""
+    if c["verdict"] in ("ahead", "behind") and "noise95" in c:
+        where = "beyond" if c["beyond_noise"] else "within"
+        noise = f", {where} the evaluation noise (±{100 * c['noise95']:.0f})"
+    return f"{signed(100 * c['diff'])}{ci} ({c['seeds']} seed{'s' * (c['seeds'] != 1)}): {c['verdict']}{noise}"
 
 
 def seed_mean(values: dict[int, float]) -> dict[str, Any]:
@@ -203,6 +248,10 @@ def claims_markdown(
         f"{', '.join(baselines)} (the RL baselines with the papers' BC term) with the highest mean on the task. "
         "Differences in points, paired by seed, with a Student-t 95% interval; 'ahead' or 'behind' only where the "
         "interval excludes 0, none where every seed gives the same difference (a t-interval of zero width). "
+        "Beside each verdict, whether the difference is beyond or within ±x points, what the evaluation episodes' "
+        "binomial noise alone gives at 95% when both methods are equally good (the two-proportion bound of "
+        "`h2h_fair.evaluation_noise`, each seed's two success rates pooled; added after the fair grid had been "
+        "read with the t-interval alone): read a verdict within it as weak. "
         f"Written by `{command}`.",
         "",
         "| task | cqn | bc | strongest fair baseline | CQN - BC | CQN - strongest |",
@@ -260,7 +309,7 @@ def seeds_markdown(runs: Sequence[Any], task_list: Sequence[str] | None = None) 
     :param runs: the runner's :class:`~sb3_c2f.benchmark.report.RunData` of the grid
     :param task_list: the tasks, in the table's order (default: this grid's, :func:`tasks`)
     """
-    finals: dict[tuple[str, str], dict[int, float]] = {}
+    finals: dict[tuple[str, str | None], dict[int, float]] = {}
     for r in runs:
         if r.finished:
             finals.setdefault((r.task, r.algo), {})[r.seed] = r.final_success

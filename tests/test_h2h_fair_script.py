@@ -147,8 +147,33 @@ def test_claims_pick_the_strongest_fair_baseline_and_judge_only_outside_the_inte
     same = h2h.paired_difference({0: 0.08, 1: 0.08}, {0: 0.04, 1: 0.04})
     assert same["ci95"] is None and same["verdict"] == "n/a (the same difference on every seed)"
     assert np.isclose(same["diff"], 0.04) and h2h.diff(same) == "+4 (2 seeds): n/a (the same difference on every seed)"
+    # Evaluation noise (25 episodes per run): pooled rates 0.60, 0.66, 0.60 -> variance
+    # (0.24 + 0.2244 + 0.24) * (2 / 25) / 9, half width 1.96 * 0.0791 = 0.155: +36 is beyond it.
+    assert np.isclose(vs_bc["noise95"], 1.959964 * (0.7044 * 0.08 / 9) ** 0.5) and vs_bc["beyond_noise"]
     text = h2h.claims_markdown([row])
-    assert f"| `{task}` | 80% (3) | 44% (3) | drqv2plus 79% (3) | +36 [+26, +46] (3 seeds): ahead |" in text
+    cell = "+36 [+26, +46] (3 seeds): ahead, beyond the evaluation noise (±16)"
+    assert f"| `{task}` | 80% (3) | 44% (3) | drqv2plus 79% (3) | {cell} |" in text
+
+
+def test_a_verdict_no_larger_than_the_evaluation_noise_is_marked_weak():
+    """Three seeds that agree make a narrow t-interval: 28%, 28%, 36% against 36%, 40%, 48% (the fair grid's
+    shelf-place, CQN against DrQ-v2+) is 'behind' by the t-interval, but 25 episodes per evaluation alone move a
+    difference of rates by more than its 11 points: the verdict stays, marked; a verdict beyond the bound says so."""
+    h2h = load_benchmark_script("h2h_fair")
+    weak = h2h.paired_difference({0: 0.28, 1: 0.28, 2: 0.36}, {0: 0.36, 1: 0.40, 2: 0.48}, (25, 25))
+    # pooled 0.32, 0.34, 0.42: (0.2176 + 0.2244 + 0.2436) * (2 / 25) / 9 = 0.0060942, sqrt 0.078066, x 1.96
+    assert np.isclose(weak["noise95"], 0.15301, atol=1e-5) and weak["beyond_noise"] is False
+    assert weak["verdict"] == "behind" and weak["ci95"][1] < 0
+    assert h2h.diff(weak) == "-11 [-16, -5] (3 seeds): behind, within the evaluation noise (±15)"
+    # 0% against 80% on every seed is beyond it; a level verdict is never marked; without episodes, no bound.
+    far = h2h.paired_difference({0: 0.80, 1: 0.76, 2: 0.84}, {0: 0.0, 1: 0.0, 2: 0.0}, (25, 25))
+    assert far["beyond_noise"] and h2h.diff(far).endswith(": ahead, beyond the evaluation noise (±16)")
+    level = h2h.paired_difference({0: 0.2, 1: 0.5}, {0: 0.4, 1: 0.3}, (25, 25))
+    assert level["beyond_noise"] is False and h2h.diff(level).endswith(": level (CI includes 0)")
+    assert "noise95" not in h2h.paired_difference({0: 0.2, 1: 0.5}, {0: 0.4, 1: 0.3})
+    # Unequal episode counts: p (1 - p) (1 / n1 + 1 / n2) with the rates pooled by episodes.
+    one = h2h.evaluation_noise([0.5], [0.0], (10, 30))
+    assert np.isclose(one, 1.959964 * (0.125 * 0.875 * (1 / 10 + 1 / 30)) ** 0.5)
 
 
 def test_seeds_table_lists_every_finished_run_seed_by_seed():
