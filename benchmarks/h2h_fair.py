@@ -180,7 +180,8 @@ def claims(
     """Per task, CQN's final success against ``bc`` and against the strongest fair baseline (of ``baselines``,
     the highest mean final success over its finished seeds): the means and the paired difference with its
     Student-t 95% interval. The verdict says ``ahead`` or ``behind`` only where that interval excludes 0: one
-    rule for every task and comparison, whatever the numbers show.
+    rule for every task and comparison, whatever the numbers show. Each difference also has the bound of
+    :func:`evaluation_noise` for the runs' evaluation episodes (``noise95``, ``beyond_noise``).
 
     :param runs: the runner's :class:`~sb3_c2f.benchmark.report.RunData` of the grid
     :param task_list: the tasks, in the table's order (default: this grid's, :func:`tasks`)
@@ -309,7 +310,7 @@ def seeds_markdown(runs: Sequence[Any], task_list: Sequence[str] | None = None) 
     :param runs: the runner's :class:`~sb3_c2f.benchmark.report.RunData` of the grid
     :param task_list: the tasks, in the table's order (default: this grid's, :func:`tasks`)
     """
-    finals: dict[tuple[str, str | None], dict[int, float]] = {}
+    finals: dict[tuple[str, str], dict[int, float]] = {}
     for r in runs:
         if r.finished:
             finals.setdefault((r.task, r.algo), {})[r.seed] = r.final_success
