@@ -98,6 +98,20 @@ def write_json(path: Path, data: Any, indent: int = 2) -> None:
     atomic_write(path, "json", lambda f: f.write(text.encode()))
 
 
+def lane_hours(finished: dict[tuple[str, str], list[float]], left: list[tuple[str, str]]) -> float:
+    """The lane-hours that the runs ``left`` (an ``(algo, task)`` each) should take: each at the mean wall-clock of
+    the ``finished`` runs of its algorithm on its task (seconds, per ``(algo, task)``), else of its algorithm on
+    any task, else 0 (the caller says so). What ``--list`` of a grid script prints beside the runs left."""
+    by_algo: dict[str, list[float]] = {}
+    for (algo, _), values in finished.items():
+        by_algo.setdefault(algo, []).extend(values)
+    total = 0.0
+    for algo, task in left:
+        values = finished.get((algo, task)) or by_algo.get(algo) or [0.0]
+        total += sum(values) / len(values)
+    return total / 3600
+
+
 # --- grid snapshots: a grid's finished runs carried across machines and sessions --------------------------------
 
 #: A grid's report files, copied into its snapshot beside the runs.

@@ -24,7 +24,7 @@ The protocol, as the paper runs it (Liu et al. 2025, Sec. 5.1 and appendix; the 
 
 Usage (from the repository root; every step resumes)::
 
-    python benchmarks/arsq_paper_protocol.py --list             # the grids and their state
+    python benchmarks/arsq_paper_protocol.py --list             # the grids, their state and the lane-hours left
     python benchmarks/arsq_paper_protocol.py                    # SAC runs, datasets, grids, summary
     python benchmarks/arsq_paper_protocol.py --summary-only
     python benchmarks/arsq_paper_protocol.py --data-only --workers 1   # SAC runs and datasets only, one lane
@@ -52,7 +52,17 @@ from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from _shared import RESULTS, add_numbers, machine, restore_runs, run_meta, snapshot, write_json, write_text  # noqa: E402
+from _shared import (  # noqa: E402
+    RESULTS,
+    add_numbers,
+    lane_hours,
+    machine,
+    restore_runs,
+    run_meta,
+    snapshot,
+    write_json,
+    write_text,
+)
 from suboptimal_data import compare  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -180,6 +190,28 @@ def grid_state(folder: Path) -> str:
             steps = (read_json(run / "progress.json") or {}).get("timesteps", 0)
             started.append(f"{label} at {steps:,} steps" + (" (failed)" if status == "failed" else ""))
     return f"finished: {', '.join(finished) or 'none'}; started: {', '.join(started) or 'none'}"
+
+
+def runs_left(args: argparse.Namespace) -> tuple[int, float, list[str]]:
+    """The grids' runs not finished, the lane-hours they should take (:func:`_shared.lane_hours`: each at the mean
+    ``elapsed_seconds`` of its algorithm's finished runs on its environment, else on any; an unfinished run counts
+    whole) and the algorithms with no finished run (priced at 0). Read from the runs' folders alone, so that
+    ``--list`` never makes a dataset."""
+    from sb3_c2f.benchmark.runner import read_json
+
+    finished: dict[tuple[str, str], list[float]] = {}
+    left: list[tuple[str, str]] = []
+    for name, dataset, _ in grids(args):
+        done = set()
+        for path in (Path(args.runs) / name).glob("*/*/run.json"):
+            info = read_json(path) or {}
+            if info.get("status") == "finished":
+                settings = info["settings"]
+                finished.setdefault((settings["algo"], settings["task"]), []).append(float(info["elapsed_seconds"]))
+                done.add((settings["algo"], settings["seed"]))
+        left += [(algo, task_of(dataset)) for algo in args.algos for seed in args.seeds if (algo, seed) not in done]
+    unknown = sorted({algo for algo, _ in left} - {algo for algo, _ in finished})
+    return len(left), lane_hours(finished, left), unknown
 
 
 def runner_argv(
@@ -564,6 +596,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.list:
         for name, _, source in grids(args):
             print(f"{name}: {source}, {len(args.algos) * len(args.seeds)} runs, {grid_state(Path(args.runs) / name)}")
+        n_left, hours, unknown = runs_left(args)
+        print(f"left: {n_left} runs, about {hours:.1f} lane-hours at the finished runs' wall-clock "
+              f"({hours / args.workers:.1f} h on {args.workers} lanes)"
+              + (f" (no finished run yet, counted as 0: {', '.join(unknown)})" if unknown else ""))  # fmt: skip
         return 0
     if args.estimate:
         cost = estimate(args, args.estimate)

@@ -48,7 +48,7 @@ import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from _shared import restore_demos, restore_runs, signed, snapshot  # noqa: E402
+from _shared import lane_hours, restore_demos, restore_runs, signed, snapshot  # noqa: E402
 
 #: ``choose_tasks`` on ``benchmarks/results/bc_ceiling.json`` (``tests/test_h2h_fair_script.py`` checks it).
 OPEN_TASKS: tuple[str, ...] = (
@@ -274,29 +274,22 @@ SEED_TABLE_ALGOS = ("cqn", "arsq", "bc", "cbc", "drqv2plus", "td3bc", "rlpd", "s
 
 
 def lane_hours_left(grid: Sequence[Any]) -> tuple[int, float]:
-    """The runs of ``grid`` not finished and the lane-hours they should take: each at the mean wall-clock of the
-    finished runs of its algorithm on its task, else of its algorithm (``run.json``'s ``elapsed_seconds``; an
+    """The runs of ``grid`` not finished and the lane-hours they should take (:func:`_shared.lane_hours`: each at
+    the mean ``elapsed_seconds`` of the finished runs of its algorithm on its task, else of its algorithm; an
     unfinished run counts whole). Runs of an algorithm with no finished run count 0 (the estimate says so)."""
     import json
 
     from sb3_c2f.benchmark.runner import run_status
 
-    seconds: dict[tuple[str, str], list[float]] = {}
+    finished: dict[tuple[str, str], list[float]] = {}
     left = []
     for spec in grid:
         if run_status(spec) == "finished":
             info = json.loads((spec.run_dir / "run.json").read_text())
-            seconds.setdefault((spec.algo, spec.task), []).append(float(info["elapsed_seconds"]))
+            finished.setdefault((spec.algo, spec.task), []).append(float(info["elapsed_seconds"]))
         else:
-            left.append(spec)
-    by_algo: dict[str, list[float]] = {}
-    for (algo, _), values in seconds.items():
-        by_algo.setdefault(algo, []).extend(values)
-    total = 0.0
-    for spec in left:
-        values = seconds.get((spec.algo, spec.task)) or by_algo.get(spec.algo) or [0.0]
-        total += float(np.mean(values))
-    return len(left), total / 3600
+            left.append((spec.algo, spec.task))
+    return len(left), lane_hours(finished, left)
 
 
 def _seed_list(seeds: Sequence[int]) -> str:
