@@ -202,14 +202,13 @@ def runs_left(args: argparse.Namespace) -> tuple[int, float, list[str]]:
     finished: dict[tuple[str, str], list[float]] = {}
     left: list[tuple[str, str]] = []
     for name, dataset, _ in grids(args):
-        done = set()
-        for path in (Path(args.runs) / name).glob("*/*/run.json"):
-            info = read_json(path) or {}
+        task, done = task_of(dataset), set()
+        for path in (Path(args.runs) / name).glob("*/*/run.json"):  # <grid>/<algo>/<run>/run.json
+            info, algo = read_json(path) or {}, path.parent.parent.name
             if info.get("status") == "finished":
-                settings = info["settings"]
-                finished.setdefault((settings["algo"], settings["task"]), []).append(float(info["elapsed_seconds"]))
-                done.add((settings["algo"], settings["seed"]))
-        left += [(algo, task_of(dataset)) for algo in args.algos for seed in args.seeds if (algo, seed) not in done]
+                finished.setdefault((algo, task), []).append(float(info["elapsed_seconds"]))
+                done.add((algo, info["settings"]["seed"]))
+        left += [(algo, task) for algo in args.algos for seed in args.seeds if (algo, seed) not in done]
     unknown = sorted({algo for algo, _ in left} - {algo for algo, _ in finished})
     return len(left), lane_hours(finished, left), unknown
 

@@ -247,7 +247,8 @@ def test_paper_protocol_list_says_which_runs_finished_and_how_far_the_others_got
                                       ("arsq", 1, "failed", None)]:  # fmt: skip
         run = grid / algo / f"Hopper-v5_{seed + 1}"
         run.mkdir(parents=True)
-        (run / "run.json").write_text(json.dumps({"status": status, "settings": {"seed": seed}}))
+        info = {"status": status, "settings": {"seed": seed}, "elapsed_seconds": 3600.0}
+        (run / "run.json").write_text(json.dumps(info))
         if steps is not None:
             (run / "progress.json").write_text(json.dumps({"status": status, "timesteps": steps}))
     assert script.grid_state(grid) == (
@@ -258,7 +259,41 @@ def test_paper_protocol_list_says_which_runs_finished_and_how_far_the_others_got
     assert capsys.readouterr().out == (
         "hopper-medium: minari:c2f/hopper/medium-v0, 6 runs, finished: cqn seed 0; started: arsq seed 0 at 4,951 "
         "steps, arsq seed 1 at 0 steps (failed)\n"
+        "left: 5 runs, about 1.0 lane-hours at the finished runs' wall-clock (0.5 h on 2 lanes) (no finished run "
+        "yet, counted as 0: arsq, bc)\n"
     )
+
+
+def test_paper_protocol_prices_each_run_left_at_its_algorithms_finished_runs_on_its_environment(tmp_path):
+    """A run not finished (or not started) costs the mean ``elapsed_seconds`` of its algorithm's finished runs on
+    its environment, else on any; an algorithm without a finished run costs 0 and is named."""
+    import json
+
+    from conftest import load_benchmark_script
+
+    script = load_benchmark_script("arsq_paper_protocol")
+
+    def run(grid: str, algo: str, seed: int, status: str, elapsed: float) -> None:
+        folder = tmp_path / grid / algo / f"Env-v5_{seed + 1}"
+        folder.mkdir(parents=True)
+        (folder / "run.json").write_text(json.dumps({"status": status, "elapsed_seconds": elapsed,
+                                                     "settings": {"seed": seed}}))  # fmt: skip
+
+    run("hopper-medium", "cqn", 0, "finished", 3600.0)
+    run("hopper-medium-replay", "cqn", 0, "finished", 7200.0)
+    run("hopper-medium-replay", "cqn", 1, "running", 100.0)  # started: counts whole
+    run("halfcheetah-medium", "cqn", 0, "finished", 9000.0)
+    run("hopper-medium", "bc", 0, "finished", 360.0)
+    args = script.parser().parse_args(
+        ["--runs", str(tmp_path), "--datasets", "hopper-medium", "hopper-medium-replay", "halfcheetah-medium",
+         "--bottom30", "", "--algos", "cqn", "bc", "arsq"]
+    )  # fmt: skip
+    n_left, hours, unknown = script.runs_left(args)
+    # 3 grids x 3 algos x 2 seeds, 4 finished. cqn on Hopper: 2 left at Hopper's mean (1.5 h); on HalfCheetah:
+    # 1 at 2.5 h. bc: 5 left at its one run (0.1 h), HalfCheetah's included. arsq: 6 at 0.
+    assert n_left == 18 - 4
+    assert hours == (2 * 5400.0 + 9000.0 + 5 * 360.0) / 3600
+    assert unknown == ["arsq"]
 
 
 def test_paper_protocol_makes_every_dataset_first_then_runs_seed_tiers(tmp_path, monkeypatch):
