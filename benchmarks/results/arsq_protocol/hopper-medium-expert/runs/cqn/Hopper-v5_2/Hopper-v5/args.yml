@@ -1,0 +1,22 @@
+algo: cqn
+bc_data: all
+cameras: []
+checkpoint_every: 2000
+conf_dir: /work/wt_arsq/zoo_configs/d4rl/hopper-medium-expert
+demos_path: /work/runs/arsq_protocol/hopper-medium-expert/demos/Hopper-v5_minari-c2f-hopper-medium-expert-v0.npz
+device: auto
+eval_episodes: 10
+eval_every: 2000
+frame_stack: 1
+image_size: 0
+obs: state
+out: /work/runs/arsq_protocol/hopper-medium-expert
+pretrain: 0
+reward: sparse
+score_refs:
+- 31.09169213089144
+- 3254.6387387
+seed: 1
+steps: 10000
+task: Hopper-v5
+threads: 1
