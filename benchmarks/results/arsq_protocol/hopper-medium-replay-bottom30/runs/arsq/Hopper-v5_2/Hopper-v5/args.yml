@@ -1,0 +1,22 @@
+algo: arsq
+bc_data: all
+cameras: []
+checkpoint_every: 2000
+conf_dir: /work/wt_arsq/zoo_configs/d4rl/hopper-medium-replay
+demos_path: /work/runs/arsq_protocol/hopper-medium-replay-bottom30/demos/Hopper-v5_minari-c2f-hopper-medium-replay-v0_bottom30.npz
+device: auto
+eval_episodes: 10
+eval_every: 2000
+frame_stack: 1
+image_size: 0
+obs: state
+out: /work/runs/arsq_protocol/hopper-medium-replay-bottom30
+pretrain: 0
+reward: sparse
+score_refs:
+- 31.09169213089144
+- 3254.6387387
+seed: 1
+steps: 10000
+task: Hopper-v5
+threads: 1
