@@ -1,0 +1,21 @@
+act_with: online
+alpha: 0.01
+batch_size: 256
+bc_coef: 0.1
+bc_data: all
+bc_loss: margin
+bc_margin: -1.0
+bins: 41
+demo_batch_size: 256
+gamma: 0.99
+learning_rate: 0.0003
+learning_starts: 1000
+levels: 1
+n_steps: 1
+n_timesteps: 10000
+policy: MlpPolicy
+policy_kwargs: dict(net_arch=[512, 512, 512], activation_fn=nn.Tanh, layer_norm=False,
+  trunk_dim=None, optimizer_class=th.optim.Adam)
+rl_coef: 1.0
+tau: 0.005
+weight_decay: 0.0
