@@ -1,0 +1,22 @@
+algo: cqn
+bc_data: all
+cameras: []
+checkpoint_every: 2000
+conf_dir: /work/wt_arsq/zoo_configs/d4rl/halfcheetah-medium-expert
+demos_path: /work/runs/arsq_protocol/halfcheetah-medium-expert/demos/HalfCheetah-v5_minari-c2f-halfcheetah-medium-expert-v0.npz
+device: auto
+eval_episodes: 10
+eval_every: 2000
+frame_stack: 1
+image_size: 0
+obs: state
+out: /work/runs/arsq_protocol/halfcheetah-medium-expert
+pretrain: 0
+reward: sparse
+score_refs:
+- -254.75826730738882
+- 7017.734704200001
+seed: 1
+steps: 10000
+task: HalfCheetah-v5
+threads: 1

@@ -1,0 +1,22 @@
+batch_size: 256
+bc_coef: 1.0
+bc_data: all
+bc_loss: margin+fosd
+bc_margin: 1.0
+bins: 41
+demo_batch_size: 256
+exploration_std: 0.1
+gamma: 0.99
+learning_rate: 0.0001
+learning_starts: 1000
+levels: 1
+n_steps: 1
+n_timesteps: 10000
+num_atoms: 51
+policy: MlpPolicy
+policy_kwargs: dict(net_arch=[512, 512])
+rl_coef: 1.0
+tau: 0.005
+v_max: 4000.0
+v_min: 0.0
+weight_decay: 0.0
